@@ -1,0 +1,182 @@
+"""``CorrectiveLabeler``: corrective labels by batched root finding (``ccil-method`` §3).
+
+For each expert transition ``(s*_t, a*_t, s*_{t+1})``:
+
+* **BackTrack** finds ``s^G`` with ``s^G + f(s^G, a*_t) = s*_t`` and labels it ``a*_t``;
+* **DisturbedAction** draws ``Δ ~ N(0, δ²I)`` and finds ``s^G`` with ``s^G + f(s^G, a*_t + Δ) = s*_{t+1}``,
+  labelled ``a*_t + Δ`` (several draws per point).
+
+Solvers: ``explicit`` (one fixed-point step from ``s*_t``: ``s^G = target − f(s*_t, a)``; for BackTrack this is
+the release's ``backward_euler``), ``fixed_point`` (iterate that map to the exact root) and ``newton``
+(``J = I + ∂f/∂s``). Implicit solvers drop roots that do not converge to ``tolerance``.
+
+``f`` is the learned :class:`~ccil_rl.modules.dynamics.ResidualDynamics` or, in known-dynamics mode
+(Algorithm 2), the task's true one-step map.
+
+Each label carries ``distance = ‖s^G − s*_t‖`` and ``label_error = ‖J_f(s*_t, a*_t)‖₂ · ‖(s^G, a^G) − (s*_t, a*_t)‖``,
+the model-based estimate of how far the label may be off (the IROS follow-up's filter). A label is
+``accepted`` if its root converged, ``distance ≤ max_distance`` (Theorem 4.3's ε_rej) and, with
+``error_quantile = q``, its ``label_error`` is within the q-quantile of the converged labels.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torch import nn
+
+from ccil_rl.labels.solvers import ResidualFn, solve_fixed_point, solve_newton
+from ccil_rl.modules.dynamics import ResidualDynamics
+from ccil_rl.modules.lipschitz import jacobian_spectral_norm
+
+MODES = ("backtrack", "disturbed_action")
+SOLVERS = ("explicit", "fixed_point", "newton")
+
+
+def residual_from_next_state(next_state_fn: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]) -> ResidualFn:
+    """Turn a one-step map ``s' = F(s, a)`` into a residual ``f(s, a) = F(s, a) − s``."""
+    return lambda state, action: next_state_fn(state, action) - state
+
+
+class CorrectiveLabeler(TensorDictModuleBase):
+    """Generate corrective labels from expert transitions, as a TensorDict module.
+
+    Args:
+        residual_fn: ``f(s, a)`` with ``s' = s + f(s, a)``, batched; a :class:`ResidualDynamics` is accepted.
+        mode: ``backtrack`` or ``disturbed_action``.
+        solver: ``explicit``, ``fixed_point`` or ``newton``.
+        num_draws: DisturbedAction draws per expert transition.
+        action_noise: δ, the std of DisturbedAction's action noise.
+        tolerance: ε_opt, the root-residual norm under which an implicit root counts as converged.
+        max_iterations: iterations of the implicit solvers.
+        max_distance: ε_rej; labels farther than this from the expert state are rejected (None: no limit).
+        error_quantile: keep only labels whose ``label_error`` is within this quantile (None: keep all).
+        action_low, action_high: the action box; disturbed actions are clipped to it.
+        chunk_size: transitions processed per batch (bounds memory).
+        seed: seed of the action draws.
+
+    Reads ``observation``, ``action``, ``("next", "observation")``; returns a *new* TensorDict of labels with
+    ``observation``, ``action``, ``label_error``, ``distance``, ``accepted``, ``converged``,
+    ``target_observation`` (the expert state the label should reach) and ``source_index``.
+
+    Example:
+        >>> labeler = CorrectiveLabeler(model, mode="backtrack", solver="newton")
+        >>> labels = labeler(demos)
+        >>> corrective = labels[labels["accepted"]]
+    """
+
+    in_keys = ["observation", "action", ("next", "observation")]
+    out_keys = ["observation", "action", "label_error", "distance", "accepted", "converged", "target_observation", "source_index"]
+
+    def __init__(
+        self,
+        residual_fn: ResidualFn | ResidualDynamics,
+        *,
+        mode: str = "backtrack",
+        solver: str = "explicit",
+        num_draws: int = 1,
+        action_noise: float = 1e-5,
+        tolerance: float = 1e-5,
+        max_iterations: int = 50,
+        max_distance: float | None = None,
+        error_quantile: float | None = None,
+        action_low: torch.Tensor | float | None = None,
+        action_high: torch.Tensor | float | None = None,
+        chunk_size: int = 65536,
+        seed: int = 0,
+    ) -> None:
+        super().__init__()
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        if solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
+        if num_draws < 1:
+            raise ValueError(f"num_draws must be at least 1, got {num_draws}")
+        if error_quantile is not None and not 0.0 <= error_quantile <= 1.0:
+            raise ValueError(f"error_quantile must be in [0, 1], got {error_quantile}")
+        if isinstance(residual_fn, ResidualDynamics):
+            self.model = residual_fn
+            residual_fn = residual_fn.residual
+        self.residual_fn = residual_fn
+        self.mode, self.solver = mode, solver
+        self.num_draws = num_draws if mode == "disturbed_action" else 1
+        self.action_noise = action_noise
+        self.tolerance, self.max_iterations = tolerance, max_iterations
+        self.max_distance, self.error_quantile = max_distance, error_quantile
+        self.action_low = None if action_low is None else torch.as_tensor(action_low, dtype=torch.float32)
+        self.action_high = None if action_high is None else torch.as_tensor(action_high, dtype=torch.float32)
+        self.chunk_size = chunk_size
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def _clip_action(self, action: torch.Tensor) -> torch.Tensor:
+        if self.action_low is not None:
+            action = torch.maximum(action, self.action_low)
+        if self.action_high is not None:
+            action = torch.minimum(action, self.action_high)
+        return action
+
+    def _solve(self, init, action, target):
+        if self.solver == "explicit":
+            state = target - self.residual_fn(init, action)
+            res = (state + self.residual_fn(state, action) - target).norm(dim=-1)
+            return state, torch.isfinite(state).all(-1), res
+        solve = solve_newton if self.solver == "newton" else solve_fixed_point
+        return solve(
+            self.residual_fn, init, action, target, tolerance=self.tolerance, max_iterations=self.max_iterations
+        )
+
+    def _label_chunk(self, obs: torch.Tensor, act: torch.Tensor, nxt: torch.Tensor) -> dict[str, torch.Tensor]:
+        if self.mode == "backtrack":
+            label_action, target, anchor_obs, anchor_act = act, obs, obs, act
+        else:
+            reps = self.num_draws
+            anchor_obs, anchor_act = obs.repeat_interleave(reps, 0), act.repeat_interleave(reps, 0)
+            noise = torch.randn(anchor_act.shape, generator=self.generator) * self.action_noise
+            label_action = self._clip_action(anchor_act + noise)
+            target = nxt.repeat_interleave(reps, 0)
+        state, converged, root_error = self._solve(anchor_obs, label_action, target)
+        converged = converged & torch.isfinite(state).all(-1)
+        state = torch.where(converged[..., None], state, anchor_obs)
+        joint = lambda x: self.residual_fn(x[..., : obs.shape[-1]], x[..., obs.shape[-1]:])
+        local_l = jacobian_spectral_norm(joint, torch.cat((anchor_obs, anchor_act), -1), iterations=10, generator=self.generator)
+        gap = torch.cat((state - anchor_obs, label_action - anchor_act), -1).norm(dim=-1)
+        return {
+            "observation": state,
+            "action": label_action,
+            "label_error": local_l * gap,
+            "distance": (state - anchor_obs).norm(dim=-1),
+            "root_error": root_error,
+            "converged": converged,
+            "target_observation": target,
+        }
+
+    @torch.no_grad()
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        obs = tensordict.get("observation").float()
+        act = tensordict.get("action").float()
+        nxt = tensordict.get(("next", "observation")).float()
+        chunks = [
+            self._label_chunk(obs[i : i + self.chunk_size], act[i : i + self.chunk_size], nxt[i : i + self.chunk_size])
+            for i in range(0, obs.shape[0], self.chunk_size)
+        ]
+        out = {k: torch.cat([c[k] for c in chunks]) for k in chunks[0]}
+        n = out["observation"].shape[0]
+        accepted = out["converged"].clone()
+        if self.max_distance is not None:
+            accepted &= out["distance"] <= self.max_distance
+        if self.error_quantile is not None and bool(accepted.any()):
+            threshold = torch.quantile(out["label_error"][out["converged"]], self.error_quantile)
+            accepted &= out["label_error"] <= threshold
+        out["accepted"] = accepted
+        out["source_index"] = torch.arange(obs.shape[0]).repeat_interleave(self.num_draws)
+        return TensorDict(out, batch_size=[n])
+
+
+def oracle_label_error(
+    labels: TensorDictBase, next_state_fn: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+) -> torch.Tensor:
+    """``‖F(s^G, a^G) − target‖``: how far the *true* next state of each label lands from its expert state."""
+    with torch.no_grad():
+        return (next_state_fn(labels["observation"], labels["action"]) - labels["target_observation"]).norm(dim=-1)

@@ -1,0 +1,82 @@
+"""Batched root finders for ``s + f(s, a) = target``, one tensor op per iteration for the whole batch."""
+from __future__ import annotations
+
+from typing import Callable
+
+import torch
+from torch.func import jvp
+
+ResidualFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+
+
+def root_residual(fn: ResidualFn, state: torch.Tensor, action: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    return state + fn(state, action) - target
+
+
+def state_jacobian(fn: ResidualFn, state: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+    """Per-sample ``∂f/∂s`` as ``[B, d, d]``, one forward-mode product per state dimension.
+
+    Built from JVPs with basis vectors rather than ``vmap(jacrev)`` so it also works for functions with
+    data-dependent control flow (e.g. the pendulum's wall).
+    """
+    d = state.shape[-1]
+    columns = []
+    for i in range(d):
+        basis = torch.zeros_like(state)
+        basis[..., i] = 1.0
+        _, col = jvp(lambda s: fn(s, action), (state,), (basis,))
+        columns.append(col)
+    return torch.stack(columns, dim=-1)
+
+
+def solve_fixed_point(
+    fn: ResidualFn,
+    init: torch.Tensor,
+    action: torch.Tensor,
+    target: torch.Tensor,
+    *,
+    tolerance: float,
+    max_iterations: int,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Iterate ``s ← target − f(s, a)``; converged samples are frozen. Returns (s, converged, ‖residual‖)."""
+    state = init.clone()
+    for _ in range(max_iterations):
+        res = root_residual(fn, state, action, target).norm(dim=-1)
+        active = res > tolerance
+        if not bool(active.any()):
+            break
+        state = torch.where(active[..., None], target - fn(state, action), state)
+    res = root_residual(fn, state, action, target).norm(dim=-1)
+    return state, torch.isfinite(res) & (res <= tolerance), res
+
+
+def solve_newton(
+    fn: ResidualFn,
+    init: torch.Tensor,
+    action: torch.Tensor,
+    target: torch.Tensor,
+    *,
+    tolerance: float,
+    max_iterations: int,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Newton's method with ``J = I + ∂f/∂s``, batched with a convergence mask: only the samples that
+    have not converged are evaluated and updated. Returns (s, converged, ‖residual‖)."""
+    state = init.clone()
+    eye = torch.eye(state.shape[-1], dtype=state.dtype, device=state.device)
+    active = torch.ones(state.shape[:-1], dtype=torch.bool, device=state.device)
+    for _ in range(max_iterations):
+        idx = torch.nonzero(active).flatten()
+        if len(idx) == 0:
+            break
+        s, a, t = state[idx], action[idx], target[idx]
+        r = root_residual(fn, s, a, t)
+        unfinished = r.norm(dim=-1) > tolerance
+        active[idx[~unfinished]] = False
+        if not bool(unfinished.any()):
+            break
+        s, a, r = s[unfinished], a[unfinished], r[unfinished]
+        jac = eye + state_jacobian(fn, s, a)
+        step = torch.linalg.solve(jac, r.unsqueeze(-1)).squeeze(-1)
+        state[idx[unfinished]] = s - step
+    res = root_residual(fn, state, action, target).norm(dim=-1)
+    return state, torch.isfinite(res) & (res <= tolerance), res

@@ -1,0 +1,75 @@
+"""The residual dynamics model ``s_{t+1} = s_t + f̂(s_t, a_t)`` as a TensorDictModule."""
+from __future__ import annotations
+
+from typing import Sequence
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.modules import MLP
+
+from ccil_rl.modules.lipschitz import jacobian_spectral_norm, network_lipschitz_bound
+from ccil_rl.modules.normalization import Normalizer
+
+PREDICTION_KEY = ("next", "observation_pred")
+
+
+class ResidualDynamics(nn.Module):
+    """MLP on normalised ``(s, a)`` predicting the normalised residual ``s' − s``; raw units in and out.
+
+    Call :meth:`fit_normalization` on the training data before training.
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        action_dim: int,
+        hidden: Sequence[int] = (512, 512),
+        activation: str = "relu",
+    ) -> None:
+        super().__init__()
+        self.obs_dim, self.action_dim = obs_dim, action_dim
+        act = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}[activation]
+        self.net = MLP(
+            in_features=obs_dim + action_dim, out_features=obs_dim, num_cells=list(hidden), activation_class=act
+        )
+        self.obs_norm = Normalizer(obs_dim)
+        self.action_norm = Normalizer(action_dim)
+        self.residual_norm = Normalizer(obs_dim)
+
+    @torch.no_grad()
+    def fit_normalization(self, data: TensorDictBase) -> "ResidualDynamics":
+        obs, nxt = data["observation"], data["next", "observation"]
+        self.obs_norm.fit(obs)
+        self.action_norm.fit(data["action"])
+        self.residual_norm.fit(nxt - obs)
+        return self
+
+    def normalized_inputs(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return torch.cat((self.obs_norm(observation), self.action_norm(action)), dim=-1)
+
+    def normalized_residual(self, observation: torch.Tensor, next_observation: torch.Tensor) -> torch.Tensor:
+        return self.residual_norm(next_observation - observation)
+
+    def residual(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """``f̂(s, a)`` in raw units."""
+        return self.residual_norm.inverse(self.net(self.normalized_inputs(observation, action)))
+
+    def forward(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return observation + self.residual(observation, action)
+
+    def network_lipschitz_bound(self) -> float:
+        """Global bound of the network in normalised coordinates (product of layer spectral norms)."""
+        return network_lipschitz_bound(self.net)
+
+    def state_jacobian_norm(
+        self, observation: torch.Tensor, action: torch.Tensor, iterations: int = 20
+    ) -> torch.Tensor:
+        """Per-sample local Lipschitz figure ``‖∂f̂/∂s‖₂`` in raw units (what the label solvers see)."""
+        return jacobian_spectral_norm(lambda s: self.residual(s, action), observation, iterations=iterations)
+
+
+def make_dynamics_module(model: ResidualDynamics) -> TensorDictModule:
+    """Wrap a :class:`ResidualDynamics`: reads ``observation``, ``action``; writes ``("next", "observation_pred")``."""
+    return TensorDictModule(model, in_keys=["observation", "action"], out_keys=[PREDICTION_KEY])

@@ -1,0 +1,38 @@
+"""Affine normalisation kept inside a module, so models take and return raw units."""
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+class Normalizer(nn.Module):
+    """``(x − loc) / scale`` with statistics stored as buffers (saved with the model's state dict)."""
+
+    def __init__(self, dim: int, min_scale: float = 1e-6) -> None:
+        super().__init__()
+        self.min_scale = min_scale
+        self.register_buffer("loc", torch.zeros(dim))
+        self.register_buffer("scale", torch.ones(dim))
+
+    @torch.no_grad()
+    def fit(self, data: torch.Tensor) -> "Normalizer":
+        """Mean and standard deviation over the leading dimension; constant dimensions get scale 1."""
+        data = data.reshape(-1, data.shape[-1]).float()
+        std = data.std(0) if data.shape[0] > 1 else torch.ones(data.shape[-1])
+        self.loc.copy_(data.mean(0))
+        self.scale.copy_(torch.where(std > self.min_scale, std, torch.ones_like(std)))
+        return self
+
+    @torch.no_grad()
+    def set_range(self, low: torch.Tensor, high: torch.Tensor) -> "Normalizer":
+        """Min–max scaling of ``[low, high]`` onto ``[−1, 1]``."""
+        low, high = torch.as_tensor(low, dtype=torch.float32), torch.as_tensor(high, dtype=torch.float32)
+        self.loc.copy_((high + low) / 2)
+        self.scale.copy_(((high - low) / 2).clamp_min(self.min_scale))
+        return self
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return (x - self.loc) / self.scale
+
+    def inverse(self, z: torch.Tensor) -> torch.Tensor:
+        return z * self.scale + self.loc
