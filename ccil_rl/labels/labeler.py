@@ -55,6 +55,7 @@ class CorrectiveLabeler(TensorDictModuleBase):
         error_quantile: keep only labels whose ``label_error`` is within this quantile (None: keep all).
         action_low, action_high: the action box; disturbed actions are clipped to it.
         chunk_size: transitions processed per batch (bounds memory).
+        power_iterations: power-iteration steps for the local Lipschitz figure of ``label_error``.
         seed: seed of the action draws.
 
     Reads ``observation``, ``action``, ``("next", "observation")``; returns a *new* TensorDict of labels with
@@ -85,6 +86,7 @@ class CorrectiveLabeler(TensorDictModuleBase):
         action_low: torch.Tensor | float | None = None,
         action_high: torch.Tensor | float | None = None,
         chunk_size: int = 65536,
+        power_iterations: int = 5,
         seed: int = 0,
     ) -> None:
         super().__init__()
@@ -108,6 +110,7 @@ class CorrectiveLabeler(TensorDictModuleBase):
         self.action_low = None if action_low is None else torch.as_tensor(action_low, dtype=torch.float32)
         self.action_high = None if action_high is None else torch.as_tensor(action_high, dtype=torch.float32)
         self.chunk_size = chunk_size
+        self.power_iterations = power_iterations
         self.generator = torch.Generator().manual_seed(seed)
 
     def _clip_action(self, action: torch.Tensor) -> torch.Tensor:
@@ -139,8 +142,11 @@ class CorrectiveLabeler(TensorDictModuleBase):
         state, converged, root_error = self._solve(anchor_obs, label_action, target)
         converged = converged & torch.isfinite(state).all(-1)
         state = torch.where(converged[..., None], state, anchor_obs)
+        # the local Lipschitz figure depends on the expert point only: once per transition, not per draw
         joint = lambda x: self.residual_fn(x[..., : obs.shape[-1]], x[..., obs.shape[-1]:])
-        local_l = jacobian_spectral_norm(joint, torch.cat((anchor_obs, anchor_act), -1), iterations=10, generator=self.generator)
+        local_l = jacobian_spectral_norm(
+            joint, torch.cat((obs, act), -1), iterations=self.power_iterations, generator=self.generator
+        ).repeat_interleave(self.num_draws, 0)
         gap = torch.cat((state - anchor_obs, label_action - anchor_act), -1).norm(dim=-1)
         return {
             "observation": state,

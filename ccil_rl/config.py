@@ -1,0 +1,183 @@
+"""Structured configs (Hydra/OmegaConf schemas) and value checks.
+
+The schema rejects unknown keys and wrongly typed values when Hydra composes the config; the
+:func:`validate_config` checks ranges and choices and raises a one-line :class:`ConfigError`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING
+
+from ccil_rl.errors import ConfigError
+from ccil_rl.labels.labeler import MODES, SOLVERS
+from ccil_rl.objectives.dynamics import CONTINUITY_OPTIONS
+from ccil_rl.transforms import NOISE_MODES
+
+METHODS = ("bc", "noisebc", "ccil")
+ACTIVATIONS = ("relu", "tanh", "elu")
+
+
+@dataclass
+class TaskConfig:
+    name: str = MISSING
+    demos: Optional[int] = None  # None: the task's demonstration count (appendix Table 3)
+
+
+@dataclass
+class DataConfig:
+    source: str = "expert"  # expert: collect with the task's expert; npz: load data.path
+    path: Optional[str] = None
+    seed: int = 0  # seed of the demonstration rollouts
+    validation_fraction: float = 0.1  # episodes held out to measure the dynamics model's error
+
+
+@dataclass
+class DynamicsConfig:
+    continuity: str = "none"
+    hidden: list[int] = field(default_factory=lambda: [512, 512])
+    activation: str = "relu"
+    lipschitz: float = 2.0  # L of the penalties
+    penalty_weight: float = 1e-3  # λ of the penalties
+    sampling_sigma: float = 3e-4  # σ of the sampling penalty
+    num_samples: int = 5
+    power_iterations: int = 2
+    spectral_cap: float = 2.0  # per-layer cap of the spectral option
+    slack_cost: float = 0.1  # β of the slack option
+    slack_penalty: str = "sampling"
+    epochs: float = 100
+    batch_size: int = 512
+    lr: float = 1e-3
+    weight_decay: float = 1e-5
+
+
+@dataclass
+class LabelsConfig:
+    mode: str = "disturbed_action"
+    solver: str = "explicit"
+    dynamics: str = "learned"  # learned: the trained model; true: the task's true_dynamics (Algorithm 2)
+    num_draws: int = 20
+    action_noise: float = 1e-5
+    tolerance: float = 1e-5
+    max_iterations: int = 50
+    max_distance: Optional[float] = None  # ε_rej
+    error_quantile: Optional[float] = None
+
+
+@dataclass
+class PolicyConfig:
+    hidden: list[int] = field(default_factory=lambda: [64, 64])
+    activation: str = "relu"
+    tanh_output: bool = False
+    epochs: float = 100  # passes over the expert data; every method gets the same number of steps
+    batch_size: int = 512
+    lr: float = 1e-3
+    expert_fraction: Optional[float] = 0.5  # share of each CCIL batch from expert data; None: by size
+
+
+@dataclass
+class NoiseBCConfig:
+    sigma: float = 0.01  # in units of the data's per-dimension std
+    mode: str = "gaussian"
+
+
+@dataclass
+class EvalConfig:
+    observation_noise: float = 0.0
+    action_noise: float = 0.0
+    seed_offset: int = 10_000  # evaluation env seed = seed_offset + training seed
+
+
+@dataclass
+class BudgetConfig:
+    name: str = MISSING
+    seeds: list[int] = field(default_factory=lambda: [0])
+    eval_episodes: int = 100
+    max_dynamics_steps: Optional[int] = None
+    max_policy_steps: Optional[int] = None
+    demos: Optional[int] = None  # cap on the demonstration count
+
+
+@dataclass
+class LoggerConfig:
+    backend: str = "csv"  # csv | tensorboard | wandb | none
+
+
+@dataclass
+class Config:
+    task: TaskConfig = field(default_factory=TaskConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+    dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
+    labels: LabelsConfig = field(default_factory=LabelsConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    noisebc: NoiseBCConfig = field(default_factory=NoiseBCConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    budget: BudgetConfig = field(default_factory=BudgetConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    methods: list[str] = field(default_factory=lambda: list(METHODS))
+    seeds: Optional[list[int]] = None  # None: the budget's seeds
+    progress: bool = True
+    resume: bool = True  # reuse finished seeds of an earlier run in the same directory and config
+    threads: Optional[int] = None
+
+
+def register_configs() -> None:
+    """Register the schema as ``ccil_schema`` in Hydra's ConfigStore."""
+    ConfigStore.instance().store(name="ccil_schema", node=Config)
+
+
+def _check(condition: bool, field_name: str, expected: str, value: Any) -> None:
+    if not condition:
+        raise ConfigError(f"{field_name}: expected {expected}, got {value!r}")
+
+
+def validate_config(cfg: Any) -> None:
+    """Range and choice checks that a type schema cannot express; raises :class:`ConfigError`."""
+    d, lab, pol, nb, bud = cfg.dynamics, cfg.labels, cfg.policy, cfg.noisebc, cfg.budget
+    _check(cfg.data.source in ("expert", "npz"), "data.source", "'expert' or 'npz'", cfg.data.source)
+    _check(cfg.data.source != "npz" or bool(cfg.data.path), "data.path", "a file path with data.source=npz", cfg.data.path)
+    _check(0 <= cfg.data.validation_fraction < 1, "data.validation_fraction", "a value in [0, 1)", cfg.data.validation_fraction)
+    _check(d.continuity in CONTINUITY_OPTIONS, "dynamics.continuity", f"one of {CONTINUITY_OPTIONS}", d.continuity)
+    _check(d.activation in ACTIVATIONS, "dynamics.activation", f"one of {ACTIVATIONS}", d.activation)
+    _check(pol.activation in ACTIVATIONS, "policy.activation", f"one of {ACTIVATIONS}", pol.activation)
+    _check(d.slack_penalty in ("sampling", "jacobian", "none"), "dynamics.slack_penalty", "sampling, jacobian or none", d.slack_penalty)
+    for name, value in (("dynamics.hidden", d.hidden), ("policy.hidden", pol.hidden)):
+        _check(len(value) > 0 and all(h > 0 for h in value), name, "a non-empty list of positive layer sizes", list(value))
+    for name, value in (
+        ("dynamics.lipschitz", d.lipschitz), ("dynamics.spectral_cap", d.spectral_cap),
+        ("dynamics.sampling_sigma", d.sampling_sigma), ("dynamics.lr", d.lr), ("policy.lr", pol.lr),
+    ):
+        _check(value > 0, name, "a positive number", value)
+    for name, value in (
+        ("dynamics.penalty_weight", d.penalty_weight), ("dynamics.slack_cost", d.slack_cost),
+        ("dynamics.weight_decay", d.weight_decay), ("dynamics.epochs", d.epochs), ("policy.epochs", pol.epochs),
+        ("labels.action_noise", lab.action_noise), ("noisebc.sigma", nb.sigma),
+        ("eval.observation_noise", cfg.eval.observation_noise), ("eval.action_noise", cfg.eval.action_noise),
+    ):
+        _check(value >= 0, name, "a non-negative number", value)
+    for name, value in (
+        ("dynamics.batch_size", d.batch_size), ("policy.batch_size", pol.batch_size), ("dynamics.num_samples", d.num_samples),
+        ("labels.num_draws", lab.num_draws), ("labels.max_iterations", lab.max_iterations),
+        ("budget.eval_episodes", bud.eval_episodes),
+    ):
+        _check(value >= 1, name, "an integer of at least 1", value)
+    _check(lab.mode in MODES, "labels.mode", f"one of {MODES}", lab.mode)
+    _check(lab.solver in SOLVERS, "labels.solver", f"one of {SOLVERS}", lab.solver)
+    _check(lab.dynamics in ("learned", "true"), "labels.dynamics", "'learned' or 'true'", lab.dynamics)
+    _check(lab.tolerance > 0, "labels.tolerance", "a positive number (ε_opt)", lab.tolerance)
+    _check(lab.max_distance is None or lab.max_distance >= 0, "labels.max_distance", "a non-negative number or null (ε_rej)", lab.max_distance)
+    _check(lab.error_quantile is None or 0 <= lab.error_quantile <= 1, "labels.error_quantile", "a value in [0, 1] or null", lab.error_quantile)
+    _check(pol.expert_fraction is None or 0 < pol.expert_fraction < 1, "policy.expert_fraction", "a value in (0, 1) or null", pol.expert_fraction)
+    _check(nb.mode in NOISE_MODES, "noisebc.mode", f"one of {NOISE_MODES}", nb.mode)
+    _check(cfg.eval.observation_noise <= 1 and cfg.eval.action_noise <= 1, "eval.observation_noise/action_noise", "values in [0, 1]", (cfg.eval.observation_noise, cfg.eval.action_noise))
+    _check(len(cfg.methods) > 0 and all(m in METHODS for m in cfg.methods), "methods", f"a non-empty list drawn from {METHODS}", list(cfg.methods))
+    seeds = cfg.seeds if cfg.seeds is not None else bud.seeds
+    _check(len(seeds) > 0 and len(set(seeds)) == len(seeds), "seeds", "a non-empty list of distinct integers", list(seeds))
+    _check(bud.max_dynamics_steps is None or bud.max_dynamics_steps >= 1, "budget.max_dynamics_steps", "a positive integer or null", bud.max_dynamics_steps)
+    _check(bud.max_policy_steps is None or bud.max_policy_steps >= 1, "budget.max_policy_steps", "a positive integer or null", bud.max_policy_steps)
+    _check(cfg.task.demos is None or cfg.task.demos >= 1, "task.demos", "a positive integer or null", cfg.task.demos)
+    _check(bud.demos is None or bud.demos >= 1, "budget.demos", "a positive integer or null", bud.demos)
+    _check(cfg.logger.backend in ("csv", "tensorboard", "wandb", "none"), "logger.backend", "csv, tensorboard, wandb or none", cfg.logger.backend)
+    _check(cfg.threads is None or cfg.threads >= 1, "threads", "a positive integer or null", cfg.threads)

@@ -1,0 +1,64 @@
+"""Batched, seeded evaluation: all episodes of a seed run in one batched env, one policy call per step."""
+from __future__ import annotations
+
+from typing import Callable
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs import EnvBase, TransformedEnv
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from ccil_rl.transforms import EvalPerturbation
+
+
+def episode_returns(rollout: TensorDictBase) -> torch.Tensor:
+    """Sum of rewards per row of a ``[B, T]`` rollout, counting only steps up to each row's first done."""
+    reward = rollout.get(("next", "reward")).squeeze(-1)
+    done = rollout.get(("next", "done")).squeeze(-1)
+    alive = torch.cumsum(done.int(), dim=-1) - done.int() == 0
+    return (reward * alive).sum(-1)
+
+
+@torch.no_grad()
+def evaluate_policy(
+    make_env: Callable[[int, int], EnvBase],
+    policy: TensorDictModuleBase,
+    *,
+    episodes: int,
+    max_steps: int,
+    seed: int,
+    success_fn: Callable[[TensorDictBase], torch.Tensor] | None = None,
+    observation_noise: float = 0.0,
+    action_noise: float = 0.0,
+) -> dict:
+    """Run ``episodes`` episodes of ``policy`` in ``make_env(episodes, seed)``; return per-episode figures.
+
+    Observation/action noise wrap the env in :class:`EvalPerturbation` (the release's noisy evaluation).
+    """
+    env = make_env(episodes, seed)
+    if observation_noise or action_noise:
+        spec = env.action_spec
+        env = TransformedEnv(
+            env,
+            EvalPerturbation(
+                observation_noise,
+                action_noise,
+                action_low=spec.space.low[0],
+                action_high=spec.space.high[0],
+                seed=seed,
+            ),
+        )
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        rollout = env.rollout(max_steps, policy, break_when_any_done=False)
+    returns = episode_returns(rollout)
+    success = success_fn(rollout).float() if success_fn is not None else None
+    env.close()
+    return {
+        "returns": returns.tolist(),
+        "return_mean": float(returns.mean()),
+        "return_std": float(returns.std()) if episodes > 1 else 0.0,
+        "success": None if success is None else success.tolist(),
+        "success_rate": None if success is None else float(success.mean()),
+        "episodes": episodes,
+    }

@@ -1,0 +1,485 @@
+"""The CCIL pipeline for one task over several seeds: demos → dynamics → labels → policies → evaluation.
+
+Each stage is a function that a script can call on its own; :func:`run` chains them, writes one JSON per
+finished seed (reused when a killed run is started again with the same config) and ``results.json``.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import platform
+import tempfile
+import time
+import warnings
+from collections import defaultdict
+from pathlib import Path
+from typing import Any, Callable
+
+import torch
+import torchrl
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
+from torchrl.objectives import BCLoss
+from torchrl.record.loggers import Logger, get_logger
+
+from ccil_rl.config import METHODS, validate_config
+from ccil_rl.data.buffers import make_buffer, make_mixed_buffer
+from ccil_rl.data.demos import (
+    collect_demonstrations,
+    load_demonstrations,
+    save_demonstrations,
+    select_episodes,
+    split_episodes,
+    validate_demonstrations,
+)
+from ccil_rl.evaluation import evaluate_policy
+from ccil_rl.labels.labeler import CorrectiveLabeler, oracle_label_error, residual_from_next_state
+from ccil_rl.modules.dynamics import ResidualDynamics, make_dynamics_module
+from ccil_rl.modules.lipschitz import SpectralProjection
+from ccil_rl.modules.policy import make_bc_policy
+from ccil_rl.modules.slack import SlackNetwork
+from ccil_rl.objectives.dynamics import DynamicsLoss
+from ccil_rl.stats import paired_permutation_test, summarize
+from ccil_rl.tasks import TaskSpec, get_task
+from ccil_rl.training import make_offline_trainer
+from ccil_rl.transforms import StateNoise
+
+RESULTS_VERSION = 1
+# config fields that do not change results
+_NON_RESULT_FIELDS = ("progress", "resume", "seeds", "logger", "threads")
+
+
+# ---------------------------------------------------------------------------------------------- demos
+def prepare_demonstrations(cfg: DictConfig, task: TaskSpec) -> TensorDictBase:
+    """The expert demonstrations: collected with the task's expert, or loaded from ``data.path``."""
+    count = cfg.task.demos or task.num_demos
+    if cfg.budget.demos is not None:
+        count = min(count, cfg.budget.demos)
+    if cfg.data.source == "npz":
+        demos = load_demonstrations(cfg.data.path)
+        validate_demonstrations(
+            demos, obs_dim=task.obs_dim, action_dim=task.action_dim,
+            action_low=task.action_low, action_high=task.action_high, source="data.path",
+        )
+        return select_episodes(demos, min(count, int(demos["episode"].unique().numel())))
+    env = task.make_env(count, cfg.data.seed)
+    demos = collect_demonstrations(env, task.make_expert(), count, task.horizon)
+    env.close()
+    return validate_demonstrations(demos, obs_dim=task.obs_dim, action_dim=task.action_dim)
+
+
+# ------------------------------------------------------------------------------------------- dynamics
+def train_dynamics(
+    train: TensorDictBase,
+    validation: TensorDictBase,
+    dcfg: DictConfig,
+    *,
+    seed: int,
+    max_steps: int | None = None,
+    logger: Logger | None = None,
+    progress: bool = True,
+) -> tuple[ResidualDynamics, dict]:
+    """Fit a :class:`ResidualDynamics` with :class:`DynamicsLoss` through a TorchRL Trainer; return it and
+    its figures (validation error ε in raw units, Lipschitz bound and local Jacobian norms)."""
+    torch.manual_seed(seed)
+    obs_dim, act_dim = train["observation"].shape[-1], train["action"].shape[-1]
+    model = ResidualDynamics(obs_dim, act_dim, tuple(dcfg.hidden), dcfg.activation).fit_normalization(train)
+    slack = SlackNetwork(obs_dim) if dcfg.continuity == "slack" else None
+    loss = DynamicsLoss(
+        make_dynamics_module(model),
+        continuity=dcfg.continuity,
+        lipschitz=dcfg.lipschitz,
+        penalty_weight=dcfg.penalty_weight,
+        sampling_sigma=dcfg.sampling_sigma,
+        num_samples=dcfg.num_samples,
+        power_iterations=dcfg.power_iterations,
+        slack_network=slack,
+        slack_cost=dcfg.slack_cost,
+        slack_penalty=dcfg.slack_penalty,
+    )
+    steps = _optim_steps(dcfg.epochs, train.shape[0], dcfg.batch_size, max_steps)
+    projection = SpectralProjection(model.net, dcfg.spectral_cap) if dcfg.continuity == "spectral" else None
+    trainer = make_offline_trainer(
+        loss,
+        make_buffer(train, keys=("observation", "action", ("next", "observation"))),
+        optim_steps=steps,
+        batch_size=dcfg.batch_size,
+        lr=dcfg.lr,
+        weight_decay=dcfg.weight_decay,
+        logger=logger,
+        progress_bar=progress,
+        post_optim=projection,
+    )
+    trainer.train()
+    if projection is not None:
+        projection.exact()
+    return model, dynamics_figures(model, train, validation, steps, dcfg)
+
+
+@torch.no_grad()
+def dynamics_figures(
+    model: ResidualDynamics, train: TensorDictBase, validation: TensorDictBase, steps: int, dcfg: DictConfig
+) -> dict:
+    def errors(td):
+        pred = model(td["observation"], td["action"])
+        return (pred - td["next", "observation"]).norm(dim=-1)
+
+    val_err, train_err = errors(validation), errors(train)
+    probe = train[torch.randperm(train.shape[0], generator=torch.Generator().manual_seed(0))[:2000]]
+    local = model.state_jacobian_norm(probe["observation"], probe["action"], iterations=10)
+    n_layers = len([m for m in model.net.modules() if isinstance(m, torch.nn.Linear)])
+    return {
+        "continuity": dcfg.continuity,
+        "optim_steps": steps,
+        "train_error_mean": float(train_err.mean()),
+        "validation_error_mean": float(val_err.mean()),
+        "validation_error_p95": float(val_err.quantile(0.95)),
+        "network_lipschitz_bound": model.network_lipschitz_bound(),
+        "spectral_cap_bound": float(dcfg.spectral_cap) ** n_layers if dcfg.continuity == "spectral" else None,
+        "local_lipschitz_mean": float(local.mean()),
+        "local_lipschitz_max": float(local.max()),
+    }
+
+
+def _optim_steps(epochs: float, n: int, batch_size: int, cap: int | None) -> int:
+    steps = max(1, math.ceil(epochs * n / batch_size))
+    return min(steps, cap) if cap is not None else steps
+
+
+# --------------------------------------------------------------------------------------------- labels
+def generate_labels(
+    demos: TensorDictBase,
+    lcfg: DictConfig,
+    task: TaskSpec,
+    *,
+    model: ResidualDynamics | None,
+    seed: int,
+) -> tuple[TensorDictBase, dict]:
+    """Corrective labels for every expert transition, and their counts and error figures."""
+    if lcfg.dynamics == "true":
+        if task.true_dynamics is None:
+            raise ValueError(f"labels.dynamics=true needs a task with true dynamics; {task.name} has none")
+        residual = residual_from_next_state(task.true_dynamics)
+    else:
+        residual = model
+    labeler = CorrectiveLabeler(
+        residual,
+        mode=lcfg.mode,
+        solver=lcfg.solver,
+        num_draws=lcfg.num_draws,
+        action_noise=lcfg.action_noise,
+        tolerance=lcfg.tolerance,
+        max_iterations=lcfg.max_iterations,
+        max_distance=lcfg.max_distance,
+        error_quantile=lcfg.error_quantile,
+        action_low=task.action_low,
+        action_high=task.action_high,
+        seed=seed,
+    )
+    labels = labeler(demos)
+    accepted = labels["accepted"]
+    stats: dict[str, Any] = {
+        "generated": int(labels.shape[0]),
+        "converged": int(labels["converged"].sum()),
+        "accepted": int(accepted.sum()),
+        "label_error_mean": float(labels["label_error"][accepted].mean()) if accepted.any() else None,
+        "distance_mean": float(labels["distance"][accepted].mean()) if accepted.any() else None,
+        "oracle_label_error_mean": None,
+        "oracle_label_error_quantiles": None,
+    }
+    if task.true_dynamics is not None and accepted.any():
+        oracle = oracle_label_error(labels[accepted], task.true_dynamics)
+        qs = torch.tensor([0.5, 0.9, 0.99, 1.0])
+        stats["oracle_label_error_mean"] = float(oracle.mean())
+        stats["oracle_label_error_quantiles"] = dict(zip(["p50", "p90", "p99", "max"], oracle.quantile(qs).tolist()))
+    return labels, stats
+
+
+# ------------------------------------------------------------------------------------------- policies
+def train_policy(
+    method: str,
+    demos: TensorDictBase,
+    labels: TensorDictBase | None,
+    cfg: DictConfig,
+    task: TaskSpec,
+    *,
+    seed: int,
+    logger: Logger | None = None,
+    progress: bool = True,
+    evaluation: Callable[[torch.nn.Module], dict] | None = None,
+):
+    """Train the BC policy of ``method`` (bc | noisebc | ccil); the methods differ only in their data."""
+    pcfg = cfg.policy
+    torch.manual_seed(seed)
+    obs = demos["observation"]
+    policy = make_bc_policy(
+        task.obs_dim, task.action_dim, task.action_low, task.action_high,
+        hidden=tuple(pcfg.hidden), activation=pcfg.activation, tanh_output=pcfg.tanh_output, observations=obs,
+    )
+    if method == "noisebc":
+        noise = StateNoise(cfg.noisebc.sigma, scale=obs.std(0), mode=cfg.noisebc.mode, seed=seed)
+        buffer = make_buffer(demos, transform=noise)
+    elif method == "ccil":
+        if labels is None:
+            raise ValueError("ccil needs labels")
+        accepted = labels[labels["accepted"]]
+        buffer = make_buffer(demos)
+        if accepted.shape[0] > 0:
+            buffer = make_mixed_buffer(buffer, accepted, expert_fraction=pcfg.expert_fraction)
+    elif method == "bc":
+        buffer = make_buffer(demos)
+    else:
+        raise ValueError(f"unknown method {method!r}; expected one of {METHODS}")
+    steps = _optim_steps(pcfg.epochs, demos.shape[0], pcfg.batch_size, cfg.budget.max_policy_steps)
+    with warnings.catch_warnings():  # BCLoss warns about an annotation it does not declare itself
+        warnings.filterwarnings("ignore", message=".*wasn't part of the annotations.*")
+        bc_loss = BCLoss(policy, loss_function="mse")
+    trainer = make_offline_trainer(
+        bc_loss,
+        buffer,
+        optim_steps=steps,
+        batch_size=pcfg.batch_size,
+        lr=pcfg.lr,
+        logger=logger,
+        progress_bar=progress,
+        evaluation=(lambda: evaluation(policy)) if evaluation is not None else None,
+        evaluation_interval=max(1, math.ceil(steps / 100) // 5) if evaluation is not None else 10,
+    )
+    trainer.train()
+    return policy, steps
+
+
+# ----------------------------------------------------------------------------------------- one seed
+def run_seed(
+    cfg: DictConfig, task: TaskSpec, demos: TensorDictBase, seed: int, run_dir: Path
+) -> dict:
+    """Everything for one seed: the expert reference, dynamics, labels, the policies and their scores."""
+    timings: dict[str, float] = defaultdict(float)
+    eval_seed = cfg.eval.seed_offset + seed
+    episodes = cfg.budget.eval_episodes
+
+    def evaluate(policy) -> dict:
+        t = time.perf_counter()
+        out = evaluate_policy(
+            task.make_env, policy, episodes=episodes, max_steps=task.horizon, seed=eval_seed,
+            success_fn=task.success_fn,
+            observation_noise=cfg.eval.observation_noise, action_noise=cfg.eval.action_noise,
+        )
+        timings["evaluation"] += time.perf_counter() - t
+        return out
+
+    def logger_for(name: str) -> Logger | None:
+        if cfg.logger.backend == "none":
+            return None
+        return get_logger(cfg.logger.backend, logger_name=str(run_dir / "logs"), experiment_name=f"seed{seed}_{name}")
+
+    result: dict[str, Any] = {"seed": seed, "expert": evaluate(task.make_expert()), "methods": {}}
+    labels = None
+    if "ccil" in cfg.methods:
+        model = None
+        if cfg.labels.dynamics == "learned":
+            t = time.perf_counter()
+            train, validation = split_episodes(demos, cfg.data.validation_fraction, seed)
+            model, result["dynamics"] = train_dynamics(
+                train, validation, cfg.dynamics, seed=seed, max_steps=cfg.budget.max_dynamics_steps,
+                logger=logger_for("dynamics"), progress=cfg.progress,
+            )
+            torch.save(model.state_dict(), run_dir / f"seed{seed}_dynamics.pt")
+            timings["dynamics"] += time.perf_counter() - t
+        t = time.perf_counter()
+        labels, result["labels"] = generate_labels(demos, cfg.labels, task, model=model, seed=seed)
+        timings["labels"] += time.perf_counter() - t
+    validation_seed = 2 * cfg.eval.seed_offset + seed
+    for method in cfg.methods:
+        t = time.perf_counter()
+        policy, steps = train_policy(
+            method, demos, labels, cfg, task, seed=seed, logger=logger_for(method), progress=cfg.progress,
+            evaluation=_validation_return(task, validation_seed),
+        )
+        timings["policies"] += time.perf_counter() - t
+        torch.save(policy.state_dict(), run_dir / f"seed{seed}_{method}.pt")
+        scores = evaluate(policy)
+        scores["optim_steps"] = steps
+        result["methods"][method] = scores
+    result["timings_s"] = dict(timings)
+    return result
+
+
+def _validation_return(task: TaskSpec, seed: int, episodes: int = 10) -> Callable[[torch.nn.Module], dict]:
+    """Learning-curve probe on validation env seeds (disjoint from evaluation seeds); logged only."""
+
+    def probe(policy) -> dict:
+        out = evaluate_policy(task.make_env, policy, episodes=episodes, max_steps=task.horizon, seed=seed,
+                              success_fn=task.success_fn)
+        return {"validation_return": out["return_mean"]}
+
+    return probe
+
+
+# ---------------------------------------------------------------------------------------- whole run
+def config_hash(cfg: DictConfig) -> str:
+    container = OmegaConf.to_container(cfg, resolve=True)
+    for key in _NON_RESULT_FIELDS:
+        container.pop(key, None)
+    return hashlib.sha256(json.dumps(container, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def environment_info() -> dict:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {"torch": torch.__version__, "torchrl": torchrl.__version__, "cpu": cpu, "threads": torch.get_num_threads()}
+
+
+def write_json(path: Path, data: dict) -> None:
+    """Write JSON atomically: a reader never sees a half-written file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(data, f, indent=1)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def run(cfg: DictConfig, run_dir: str | Path) -> dict:
+    """Run the pipeline of ``cfg`` in ``run_dir``; return (and write) ``results.json``."""
+    validate_config(cfg)
+    task = get_task(cfg.task.name)
+    if cfg.threads is not None:
+        torch.set_num_threads(cfg.threads)
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    seeds = list(cfg.seeds if cfg.seeds is not None else cfg.budget.seeds)
+    digest = config_hash(cfg)
+    start = time.perf_counter()
+    timings: dict[str, float] = defaultdict(float)
+
+    t = time.perf_counter()
+    demos = prepare_demonstrations(cfg, task)
+    save_demonstrations(demos, run_dir / "demos.npz")
+    timings["demos"] = time.perf_counter() - t
+
+    per_seed = []
+    for seed in seeds:
+        seed_file = run_dir / "seeds" / f"seed{seed}.json"
+        cached = _load_cached_seed(seed_file, digest) if cfg.resume else None
+        if cached is None:
+            cached = {"config_hash": digest, **run_seed(cfg, task, demos, seed, run_dir)}
+            write_json(seed_file, cached)
+        per_seed.append(cached)
+        for key, value in cached["timings_s"].items():
+            timings[key] += value
+    timings["total"] = time.perf_counter() - start
+    for key in ("dynamics", "labels", "policies", "evaluation"):
+        timings.setdefault(key, 0.0)
+    results = aggregate(cfg, task, seeds, per_seed, demos, dict(timings))
+    write_json(run_dir / "results.json", results)
+    return results
+
+
+def _load_cached_seed(path: Path, digest: str) -> dict | None:
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, OSError):
+        return None
+    return data if data.get("config_hash") == digest else None
+
+
+def aggregate(cfg: DictConfig, task: TaskSpec, seeds: list[int], per_seed: list[dict], demos, timings) -> dict:
+    """The ``results.json`` document (schema in DESIGN.md) from per-seed results."""
+    expert_returns = [r["expert"]["return_mean"] for r in per_seed]
+    expert_success = [r["expert"]["success_rate"] for r in per_seed]
+    methods = {}
+    for method in cfg.methods:
+        rows = [r["methods"][method] for r in per_seed]
+        means = [row["return_mean"] for row in rows]
+        success = [row["success_rate"] for row in rows]
+        methods[method] = {
+            "return_mean": float(sum(means) / len(means)),
+            "return_std": summarize(means)["std"],
+            "success_rate": None if success[0] is None else float(sum(success) / len(success)),
+            "return_summary": summarize(means),
+            "per_seed": [
+                {"seed": r["seed"], "return_mean": row["return_mean"], "success_rate": row["success_rate"],
+                 "episodes": row["episodes"], "optim_steps": row["optim_steps"]}
+                for r, row in zip(per_seed, rows)
+            ],
+        }
+    comparisons = {}
+    if "ccil" in methods:
+        for other in ("bc", "noisebc"):
+            if other in methods:
+                a = [p["return_mean"] for p in methods["ccil"]["per_seed"]]
+                b = [p["return_mean"] for p in methods[other]["per_seed"]]
+                comparisons[f"ccil_vs_{other}"] = {
+                    "mean_difference": float(sum(x - y for x, y in zip(a, b)) / len(a)),
+                    "wins": int(sum(x > y for x, y in zip(a, b))),
+                    "seeds": len(a),
+                    "p_value": paired_permutation_test(a, b),
+                    "test": "paired sign-flip permutation test over seeds, two-sided",
+                }
+    label_rows = [r["labels"] for r in per_seed if "labels" in r]
+    labels = {
+        "generated": sum(r["generated"] for r in label_rows),
+        "accepted": sum(r["accepted"] for r in label_rows),
+        "label_error_mean": _mean([r["label_error_mean"] for r in label_rows]),
+        "oracle_label_error_mean": _mean([r["oracle_label_error_mean"] for r in label_rows]),
+        "per_seed": label_rows,
+    } if label_rows else {"generated": 0, "accepted": 0, "label_error_mean": None, "oracle_label_error_mean": None}
+    return {
+        "version": RESULTS_VERSION,
+        "task": task.name,
+        "seeds": seeds,
+        "budget": cfg.budget.name,
+        "config": OmegaConf.to_container(cfg, resolve=True),
+        "environment": environment_info(),
+        "demonstrations": {"episodes": int(demos["episode"].unique().numel()), "transitions": int(demos.shape[0])},
+        "expert": {
+            "return_mean": float(sum(expert_returns) / len(expert_returns)),
+            "success_rate": None if expert_success[0] is None else float(sum(expert_success) / len(expert_success)),
+        },
+        "methods": methods,
+        "comparisons": comparisons,
+        "labels": labels,
+        "dynamics": [r["dynamics"] for r in per_seed if "dynamics" in r],
+        "timings_s": timings,
+    }
+
+
+def _mean(values: list) -> float | None:
+    values = [v for v in values if v is not None]
+    return float(sum(values) / len(values)) if values else None
+
+
+def format_table(results: dict) -> str:
+    """The results as a small text table (return mean ± std over seeds, success rate)."""
+    lines = [
+        f"task {results['task']} · budget {results['budget']} · seeds {results['seeds']}",
+        f"{'method':<10}{'return (mean ± std over seeds)':>34}{'success':>10}",
+    ]
+    exp = results["expert"]
+    succ = lambda s: "-" if s is None else f"{100 * s:.1f}%"
+    lines.append(f"{'expert':<10}{exp['return_mean']:>34.2f}{succ(exp['success_rate']):>10}")
+    for name, m in results["methods"].items():
+        cell = f"{m['return_mean']:.2f} ± {m['return_std']:.2f}"
+        lines.append(f"{name:<10}{cell:>34}{succ(m['success_rate']):>10}")
+    for name, c in results["comparisons"].items():
+        lines.append(f"{name}: mean difference {c['mean_difference']:+.2f}, wins {c['wins']}/{c['seeds']}, p = {c['p_value']:.3f}")
+    lab = results["labels"]
+    if lab["generated"]:
+        oracle = lab["oracle_label_error_mean"]
+        lines.append(
+            f"labels: {lab['accepted']}/{lab['generated']} accepted"
+            + (f", oracle label error {oracle:.2e}" if oracle is not None else "")
+        )
+    return "\n".join(lines)

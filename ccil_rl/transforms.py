@@ -1,0 +1,100 @@
+"""TorchRL transforms: ``StateNoise`` (the NoiseBC baseline) and ``EvalPerturbation`` (noisy evaluation)."""
+from __future__ import annotations
+
+from typing import Sequence
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.envs import Transform
+
+NOISE_MODES = ("gaussian", "uniform_half")
+
+
+class StateNoise(Transform):
+    """Perturb observations and keep their action labels: the NoiseBC baseline (Ke et al. 2021b).
+
+    Meant for the expert replay buffer (``rb.append_transform(StateNoise(...))``), so every sampled batch
+    sees fresh noise; it also works on an env's outputs.
+
+    Args:
+        sigma: noise size, in units of ``scale`` (the data's per-dimension std makes it "standardised").
+        scale: per-dimension scale of the noise (default 1).
+        mode: ``gaussian`` adds ``σ·scale·N(0, 1)`` to every row; ``uniform_half`` is the authors'
+            release: ``σ·scale·U[0, 1)`` (one-sided) on a random half of the batch.
+        seed: seed of the noise generator.
+    """
+
+    def __init__(
+        self,
+        sigma: float,
+        *,
+        scale: torch.Tensor | float = 1.0,
+        mode: str = "gaussian",
+        in_keys: Sequence = ("observation",),
+        seed: int = 0,
+    ) -> None:
+        if mode not in NOISE_MODES:
+            raise ValueError(f"mode must be one of {NOISE_MODES}, got {mode!r}")
+        if sigma < 0:
+            raise ValueError(f"sigma must be non-negative, got {sigma}")
+        super().__init__(in_keys=list(in_keys), out_keys=list(in_keys))
+        self.sigma = float(sigma)
+        self.mode = mode
+        self.register_buffer("scale", torch.as_tensor(scale, dtype=torch.float32))
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def _apply_transform(self, obs: torch.Tensor) -> torch.Tensor:
+        if self.mode == "gaussian":
+            noise = torch.randn(obs.shape, generator=self.generator, dtype=obs.dtype)
+        else:
+            noise = torch.rand(obs.shape, generator=self.generator, dtype=obs.dtype)
+            rows = torch.rand(obs.shape[:-1], generator=self.generator) < 0.5
+            noise = noise * rows.unsqueeze(-1)
+        return obs + self.sigma * self.scale.to(obs.dtype) * noise.to(obs.device)
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._call(tensordict_reset)
+
+
+class EvalPerturbation(Transform):
+    """The release's perturbed evaluation: ``obs ← (1−σ_o)·obs + σ_o·u`` and ``a ← (1−σ_a)·a + σ_a·v``.
+
+    ``u`` is drawn from N(0, 1) (observation spaces here are unbounded) and ``v`` uniformly from the
+    action box; the env executes the perturbed action while the rollout records the policy's action.
+    """
+
+    def __init__(
+        self,
+        observation_sigma: float = 0.0,
+        action_sigma: float = 0.0,
+        *,
+        action_low: torch.Tensor | float = -1.0,
+        action_high: torch.Tensor | float = 1.0,
+        seed: int = 0,
+    ) -> None:
+        if observation_sigma < 0 or action_sigma < 0:
+            raise ValueError("perturbation sizes must be non-negative")
+        super().__init__(
+            in_keys=["observation"], out_keys=["observation"], in_keys_inv=["action"], out_keys_inv=["action"]
+        )
+        self.observation_sigma = float(observation_sigma)
+        self.action_sigma = float(action_sigma)
+        self.register_buffer("action_low", torch.as_tensor(action_low, dtype=torch.float32))
+        self.register_buffer("action_high", torch.as_tensor(action_high, dtype=torch.float32))
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def _apply_transform(self, obs: torch.Tensor) -> torch.Tensor:
+        if self.observation_sigma == 0:
+            return obs
+        u = torch.randn(obs.shape, generator=self.generator, dtype=obs.dtype)
+        return (1 - self.observation_sigma) * obs + self.observation_sigma * u
+
+    def _inv_apply_transform(self, action: torch.Tensor) -> torch.Tensor:
+        if self.action_sigma == 0:
+            return action
+        v = torch.rand(action.shape, generator=self.generator, dtype=action.dtype)
+        v = self.action_low + (self.action_high - self.action_low) * v
+        return (1 - self.action_sigma) * action + self.action_sigma * v
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._call(tensordict_reset)

@@ -1,0 +1,4 @@
+# the published protocol: 10 held-out seeds, 100 evaluation episodes, the task's full epochs
+name: paper
+seeds: [100, 101, 102, 103, 104, 105, 106, 107, 108, 109]
+eval_episodes: 100

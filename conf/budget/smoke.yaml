@@ -1,0 +1,7 @@
+# the whole pipeline in seconds: tests and quick checks, numbers mean nothing
+name: smoke
+seeds: [0, 1]
+eval_episodes: 8
+demos: 4
+max_dynamics_steps: 60
+max_policy_steps: 100

@@ -1,0 +1,19 @@
+# python -m ccil_rl [task=...] [method=...] [budget=smoke|default|paper] [dynamics=...] [labels=...] [policy=...]
+defaults:
+  - ccil_schema
+  - dynamics: sampling
+  - labels: disturbed_action
+  - policy: mlp64
+  - method: all
+  - task: pendulum_cont
+  - budget: default
+  - _self_
+
+hydra:
+  run:
+    dir: outputs/${task.name}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.override_dirname}
+  job:
+    chdir: false

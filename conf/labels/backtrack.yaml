@@ -1,0 +1,2 @@
+mode: backtrack
+num_draws: 1

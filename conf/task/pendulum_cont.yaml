@@ -1,0 +1,23 @@
+# @package _global_
+# Pendulum swing-up. Settings of the authors' release (config pendulum_cont): sampling penalty L=2,
+# λ=1e-3, 512x512 dynamics for 100 epochs at batch 512; DisturbedAction labels, 20 draws, δ=1e-5, ε=1.
+defaults:
+  - override /dynamics: sampling
+  - override /labels: disturbed_action
+
+task:
+  name: pendulum_cont
+dynamics:
+  hidden: [512, 512]
+  lipschitz: 2.0
+  penalty_weight: 1.0e-3
+  epochs: 100
+  batch_size: 512
+labels:
+  num_draws: 20
+  action_noise: 1.0e-5
+  max_distance: 1.0
+policy:
+  epochs: 100
+  batch_size: 512
+  expert_fraction: null
