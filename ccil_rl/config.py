@@ -42,7 +42,7 @@ class DynamicsConfig:
     lipschitz: float = 2.0  # L of the penalties
     penalty_weight: float = 1e-3  # λ of the penalties
     sampling_sigma: float = 3e-4  # σ of the sampling penalty
-    num_samples: int = 5
+    num_samples: int = 1  # perturbations per data point (the release uses 5; 1 is unbiased at a fifth of the cost)
     power_iterations: int = 2
     spectral_cap: float = 2.0  # per-layer cap of the spectral option
     slack_cost: float = 0.1  # β of the slack option

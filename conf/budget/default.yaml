@@ -2,5 +2,5 @@
 name: default
 seeds: [0, 1, 2]
 eval_episodes: 50
-max_dynamics_steps: 1000
-max_policy_steps: 2000
+max_dynamics_steps: 300
+max_policy_steps: 1000
