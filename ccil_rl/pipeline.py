@@ -25,7 +25,7 @@ from torchrl.objectives import BCLoss
 from torchrl.record.loggers import Logger, get_logger
 
 from ccil_rl.config import METHODS, validate_config
-from ccil_rl.data.buffers import make_buffer, make_mixed_buffer
+from ccil_rl.data.buffers import DYNAMICS_KEYS, make_buffer, make_mixed_buffer
 from ccil_rl.data.demos import (
     collect_demonstrations,
     load_demonstrations,
@@ -103,7 +103,7 @@ def train_dynamics(
     projection = SpectralProjection(model.net, dcfg.spectral_cap) if dcfg.continuity == "spectral" else None
     trainer = make_offline_trainer(
         loss,
-        make_buffer(train, keys=("observation", "action", ("next", "observation"))),
+        make_buffer(train, keys=DYNAMICS_KEYS),
         optim_steps=steps,
         batch_size=dcfg.batch_size,
         lr=dcfg.lr,

@@ -1,6 +1,7 @@
-# python -m ccil_rl [task=...] [method=...] [budget=smoke|default|paper] [dynamics=...] [labels=...] [policy=...]
+# python -m ccil_rl [task=...] [data=expert|npz data.path=FILE] [method=...] [budget=smoke|default|paper] [dynamics=...] [labels=...] [policy=...]
 defaults:
   - ccil_schema
+  - data: expert
   - dynamics: sampling
   - labels: disturbed_action
   - policy: mlp64

@@ -9,6 +9,7 @@ from torchrl.data import LazyTensorStorage, OfflineToOnlineReplayBuffer, RandomS
 from torchrl.envs import Transform
 
 BC_KEYS = ("observation", "action")
+DYNAMICS_KEYS = ("observation", "action", ("next", "observation"))
 
 
 def make_buffer(

@@ -1,0 +1,2 @@
+# collect demonstrations with the task's expert
+source: expert
