@@ -44,6 +44,7 @@ class DynamicsConfig:
     sampling_sigma: float = 3e-4  # σ of the sampling penalty
     num_samples: int = 1  # perturbations per data point (the release uses 5; 1 is unbiased at a fifth of the cost)
     power_iterations: int = 2
+    penalty_fraction: float = 1.0  # share of each batch the penalty is evaluated on
     spectral_cap: float = 2.0  # per-layer cap of the spectral option
     slack_cost: float = 0.1  # β of the slack option
     slack_penalty: str = "sampling"
@@ -142,6 +143,7 @@ def validate_config(cfg: Any) -> None:
     _check(d.continuity in CONTINUITY_OPTIONS, "dynamics.continuity", f"one of {CONTINUITY_OPTIONS}", d.continuity)
     _check(d.activation in ACTIVATIONS, "dynamics.activation", f"one of {ACTIVATIONS}", d.activation)
     _check(pol.activation in ACTIVATIONS, "policy.activation", f"one of {ACTIVATIONS}", pol.activation)
+    _check(0 < d.penalty_fraction <= 1, "dynamics.penalty_fraction", "a value in (0, 1]", d.penalty_fraction)
     _check(d.slack_penalty in ("sampling", "jacobian", "none"), "dynamics.slack_penalty", "sampling, jacobian or none", d.slack_penalty)
     for name, value in (("dynamics.hidden", d.hidden), ("policy.hidden", pol.hidden)):
         _check(len(value) > 0 and all(h > 0 for h in value), name, "a non-empty list of positive layer sizes", list(value))

@@ -10,6 +10,7 @@ import json
 import math
 import os
 import platform
+import sys
 import tempfile
 import time
 import warnings
@@ -80,6 +81,7 @@ def train_dynamics(
     max_steps: int | None = None,
     logger: Logger | None = None,
     progress: bool = True,
+    checkpoint_dir: Path | None = None,
 ) -> tuple[ResidualDynamics, dict]:
     """Fit a :class:`ResidualDynamics` with :class:`DynamicsLoss` through a TorchRL Trainer; return it and
     its figures (validation error ε in raw units, Lipschitz bound and local Jacobian norms)."""
@@ -95,6 +97,7 @@ def train_dynamics(
         sampling_sigma=dcfg.sampling_sigma,
         num_samples=dcfg.num_samples,
         power_iterations=dcfg.power_iterations,
+        penalty_fraction=dcfg.penalty_fraction,
         slack_network=slack,
         slack_cost=dcfg.slack_cost,
         slack_penalty=dcfg.slack_penalty,
@@ -111,6 +114,7 @@ def train_dynamics(
         logger=logger,
         progress_bar=progress,
         post_optim=projection,
+        checkpoint_dir=checkpoint_dir,
     )
     trainer.train()
     if projection is not None:
@@ -209,6 +213,7 @@ def train_policy(
     logger: Logger | None = None,
     progress: bool = True,
     evaluation: Callable[[torch.nn.Module], dict] | None = None,
+    checkpoint_dir: Path | None = None,
 ):
     """Train the BC policy of ``method`` (bc | noisebc | ccil); the methods differ only in their data."""
     pcfg = cfg.policy
@@ -246,6 +251,7 @@ def train_policy(
         progress_bar=progress,
         evaluation=(lambda: evaluation(policy)) if evaluation is not None else None,
         evaluation_interval=max(1, math.ceil(steps / 100) // 5) if evaluation is not None else 10,
+        checkpoint_dir=checkpoint_dir,
     )
     trainer.train()
     return policy, steps
@@ -275,28 +281,35 @@ def run_seed(
             return None
         return get_logger(cfg.logger.backend, logger_name=str(run_dir / "logs"), experiment_name=f"seed{seed}_{name}")
 
+    say = (lambda msg: print(f"[{task.name} seed {seed}] {msg}", file=sys.stderr, flush=True)) if cfg.progress else (lambda msg: None)
+    say("evaluating the expert")
     result: dict[str, Any] = {"seed": seed, "expert": evaluate(task.make_expert()), "methods": {}}
     labels = None
     if "ccil" in cfg.methods:
         model = None
         if cfg.labels.dynamics == "learned":
+            say(f"training the dynamics model ({cfg.dynamics.continuity})")
             t = time.perf_counter()
             train, validation = split_episodes(demos, cfg.data.validation_fraction, seed)
             model, result["dynamics"] = train_dynamics(
                 train, validation, cfg.dynamics, seed=seed, max_steps=cfg.budget.max_dynamics_steps,
                 logger=logger_for("dynamics"), progress=cfg.progress,
+                checkpoint_dir=run_dir / "checkpoints" / f"seed{seed}_dynamics",
             )
             torch.save(model.state_dict(), run_dir / f"seed{seed}_dynamics.pt")
             timings["dynamics"] += time.perf_counter() - t
+        say(f"generating {cfg.labels.mode} labels ({cfg.labels.solver})")
         t = time.perf_counter()
         labels, result["labels"] = generate_labels(demos, cfg.labels, task, model=model, seed=seed)
         timings["labels"] += time.perf_counter() - t
     validation_seed = 2 * cfg.eval.seed_offset + seed
     for method in cfg.methods:
+        say(f"training and evaluating {method}")
         t = time.perf_counter()
         policy, steps = train_policy(
             method, demos, labels, cfg, task, seed=seed, logger=logger_for(method), progress=cfg.progress,
             evaluation=_validation_return(task, validation_seed),
+            checkpoint_dir=run_dir / "checkpoints" / f"seed{seed}_{method}",
         )
         timings["policies"] += time.perf_counter() - t
         torch.save(policy.state_dict(), run_dir / f"seed{seed}_{method}.pt")

@@ -5,6 +5,7 @@ between its markers and draws ``results/returns.png`` (per-seed returns per meth
 """
 from __future__ import annotations
 
+import argparse
 import json
 import re
 import sys
@@ -70,11 +71,10 @@ def results_markdown(results: list[dict]) -> str:
         eps = sum(d["validation_error_mean"] for d in dyn) / max(1, len(dyn)) if dyn else None
         loc = sum(d["local_lipschitz_mean"] for d in dyn) / max(1, len(dyn)) if dyn else None
         oracle = lab.get("oracle_label_error_mean")
-        lines.append(
-            f"| {r['task']} | {lab['accepted']} / {lab['generated']} | {dist:.2e} | "
-            + (f"{oracle:.2e}, {sum(p90) / len(p90):.2e}" if oracle is not None and p90 else "–")
-            + f" | {eps:.2e} | {loc:.3f} |" if eps is not None else " | – | – |"
-        )
+        oracle_cell = f"{oracle:.2e}, {sum(p90) / len(p90):.2e}" if oracle is not None and p90 else "–"
+        eps_cell = f"{eps:.2e}" if eps is not None else "–"
+        loc_cell = f"{loc:.3f}" if loc is not None else "–"
+        lines.append(f"| {r['task']} | {lab['accepted']} / {lab['generated']} | {dist:.2e} | {oracle_cell} | {eps_cell} | {loc_cell} |")
     env = results[0]["environment"] if results else {}
     lines += [
         "",
@@ -114,11 +114,15 @@ def update_readme(readme: Path, section: str) -> None:
 
 
 def main() -> None:
-    results = load_results(ROOT / "results")
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--results", type=Path, default=ROOT / "results", help="folder of <task>.json files")
+    parser.add_argument("--readme", type=Path, default=ROOT / "README.md", help="file with the results markers")
+    args = parser.parse_args()
+    results = load_results(args.results)
     if not results:
-        sys.exit("no results/*.json to report")
-    plot_returns(results, ROOT / "results" / "returns.png")
-    update_readme(ROOT / "README.md", results_markdown(results))
+        sys.exit(f"no {args.results}/*.json to report")
+    plot_returns(results, args.results / "returns.png")
+    update_readme(args.readme, results_markdown(results))
     print(f"reported {len(results)} task(s)")
 
 

@@ -40,6 +40,8 @@ class DynamicsLoss(LossModule):
         sampling_sigma: ``σ`` of the sampling penalty's perturbations.
         num_samples: perturbations per data point for the sampling penalty.
         power_iterations: power-iteration steps of the Jacobian penalty.
+        penalty_fraction: share of each batch on which the Lipschitz penalty is evaluated (a random subset:
+            an unbiased estimate of the same mean at a fraction of the cost).
         slack_network: the :class:`SlackNetwork` (required for ``slack``).
         slack_cost: ``β``, the cost per skipped sample.
         slack_penalty: the Lipschitz penalty used on kept samples with ``slack``.
@@ -68,6 +70,7 @@ class DynamicsLoss(LossModule):
         sampling_sigma: float = 3e-4,
         num_samples: int = 5,
         power_iterations: int = 2,
+        penalty_fraction: float = 1.0,
         slack_network: SlackNetwork | None = None,
         slack_cost: float = 0.1,
         slack_penalty: str = "sampling",
@@ -87,6 +90,9 @@ class DynamicsLoss(LossModule):
         self.sampling_sigma = sampling_sigma
         self.num_samples = num_samples
         self.power_iterations = power_iterations
+        if not 0.0 < penalty_fraction <= 1.0:
+            raise ValueError(f"penalty_fraction must be in (0, 1], got {penalty_fraction}")
+        self.penalty_fraction = penalty_fraction
         self.slack_cost = slack_cost
         self.slack_penalty = slack_penalty
 
@@ -136,6 +142,10 @@ class DynamicsLoss(LossModule):
         else:
             out["loss_dynamics"] = mse.mean()
         if penalty in ("sampling", "jacobian"):
+            if self.penalty_fraction < 1.0:
+                subset = torch.randperm(x.shape[0], device=x.device)[: max(1, round(self.penalty_fraction * x.shape[0]))]
+                x, gx = x[subset], gx[subset]
+                weights = None if weights is None else weights[subset]
             violation = self._sampling_violation(x, gx) if penalty == "sampling" else self._jacobian_violation(x)
             if weights is not None:
                 violation = weights * violation

@@ -1,0 +1,305 @@
+"""ResidualDynamics, DynamicsLoss with every continuity option, and the Lipschitz tools."""
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
+from torch.func import jacrev, vmap
+
+from ccil_rl.modules.dynamics import PREDICTION_KEY, ResidualDynamics, make_dynamics_module
+from ccil_rl.modules.lipschitz import (
+    SpectralProjection,
+    jacobian_spectral_norm,
+    linear_layers,
+    network_lipschitz_bound,
+)
+from ccil_rl.modules.slack import SlackNetwork
+from ccil_rl.objectives.dynamics import CONTINUITY_OPTIONS, DynamicsLoss
+
+from conftest import make_transitions
+
+OPTIONS = [
+    ("none", None),
+    ("spectral", None),
+    ("sampling", None),
+    ("jacobian", None),
+    ("slack", "sampling"),
+    ("slack", "jacobian"),
+]
+OPTION_IDS = ["none", "spectral", "sampling", "jacobian", "slack-sampling", "slack-jacobian"]
+
+
+def _loss(model, continuity, slack_penalty=None, **kwargs):
+    slack = SlackNetwork(model.obs_dim) if continuity == "slack" else None
+    extra = {"slack_penalty": slack_penalty} if slack_penalty else {}
+    return DynamicsLoss(make_dynamics_module(model), continuity=continuity, slack_network=slack, **extra, **kwargs), slack
+
+
+def _total(out):
+    return sum(v for k, v in out.items() if k.startswith("loss_"))
+
+
+def _exact_jacobian_norm(fn, x):
+    jac = vmap(jacrev(fn))(x)
+    return torch.linalg.matrix_norm(jac, ord=2)
+
+
+# --------------------------------------------------------------------------------- ResidualDynamics
+def test_residual_dynamics_predicts_in_raw_units():
+    td = make_transitions(256, seed=0)
+    torch.manual_seed(0)
+    model = ResidualDynamics(3, 1, hidden=(16, 16))
+    # stats kept inside the module, as buffers of its state dict
+    assert {"obs_norm.loc", "obs_norm.scale", "action_norm.loc", "residual_norm.scale"} <= set(model.state_dict())
+    model.fit_normalization(td)
+    obs, act = td["observation"], td["action"]
+    torch.testing.assert_close(model.obs_norm.loc, obs.mean(0))
+    torch.testing.assert_close(model.residual_norm.scale, (td["next", "observation"] - obs).std(0))
+    x = torch.cat(((obs - obs.mean(0)) / obs.std(0), (act - act.mean(0)) / act.std(0)), -1)
+    expected = obs + model.net(x) * model.residual_norm.scale + model.residual_norm.loc
+    torch.testing.assert_close(model(obs, act), expected)
+    torch.testing.assert_close(model.residual(obs, act), expected - obs)
+    # a model loaded from the state dict predicts the same (the normalisation travels with it)
+    clone = ResidualDynamics(3, 1, hidden=(16, 16))
+    clone.load_state_dict(model.state_dict())
+    torch.testing.assert_close(clone(obs, act), model(obs, act))
+
+
+def test_residual_dynamics_learns_data_with_large_offsets_and_scales():
+    g = torch.Generator().manual_seed(0)
+    n = 1024
+    loc = torch.tensor([1000.0, -500.0, 3.0])
+    scale = torch.tensor([200.0, 0.01, 1.0])
+    z, u = torch.randn(n, 3, generator=g), torch.randn(n, 1, generator=g)
+    A, b = 0.3 * torch.randn(3, 3, generator=g), 0.3 * torch.randn(3, 1, generator=g)
+    obs = loc + scale * z
+    act = 50.0 + 10.0 * u
+    residual = scale * 0.05 * (z @ A.T + u @ b.T) + torch.tensor([5.0, 0.0, -1.0])
+    td = TensorDict({"observation": obs, "action": act, "next": {"observation": obs + residual}}, [n])
+    torch.manual_seed(0)
+    model = ResidualDynamics(3, 1, hidden=(64, 64)).fit_normalization(td)
+    loss = DynamicsLoss(make_dynamics_module(model), continuity="none")
+    opt = torch.optim.Adam(loss.parameters(), lr=3e-3)
+    for _ in range(300):
+        batch = td[torch.randint(0, n, (128,))]
+        out = loss(batch)
+        opt.zero_grad()
+        out["loss_dynamics"].backward()
+        opt.step()
+    with torch.no_grad():
+        err = model.residual(obs, act) - residual
+    rel = err.abs().mean(0) / residual.std(0)
+    assert (rel < 0.1).all(), rel  # every dimension, the 0.01-scale one included
+    with torch.no_grad():
+        pred = model(obs, act)
+    assert ((pred - (obs + residual)).abs().mean(0) < 0.1 * residual.std(0)).all()
+
+
+def test_make_dynamics_module_writes_prediction_key():
+    td = make_transitions(32)
+    model = ResidualDynamics(3, 1, hidden=(8,)).fit_normalization(td)
+    module = make_dynamics_module(model)
+    assert isinstance(module, TensorDictModule)
+    assert PREDICTION_KEY == ("next", "observation_pred")
+    assert list(module.in_keys) == ["observation", "action"] and list(module.out_keys) == [PREDICTION_KEY]
+    out = module(td.clone())
+    torch.testing.assert_close(out["next", "observation_pred"], model(td["observation"], td["action"]))
+    torch.testing.assert_close(out["next", "observation"], td["next", "observation"])  # left alone
+
+
+def test_state_jacobian_norm_is_in_raw_units():
+    td = make_transitions(64, scale=5.0)
+    torch.manual_seed(0)
+    model = ResidualDynamics(3, 1, hidden=(16, 16), activation="tanh").fit_normalization(td)
+    obs, act = td["observation"][:16], td["action"][:16]
+    est = model.state_jacobian_norm(obs, act, iterations=60)
+    exact = torch.stack([
+        torch.linalg.matrix_norm(torch.func.jacrev(lambda s: model.residual(s[None], a[None])[0])(s), ord=2)
+        for s, a in zip(obs, act)
+    ])
+    torch.testing.assert_close(est, exact, rtol=1e-3, atol=1e-6)
+
+
+# -------------------------------------------------------------------------------------- DynamicsLoss
+@pytest.mark.parametrize("continuity,slack_penalty", OPTIONS, ids=OPTION_IDS)
+def test_dynamics_loss_outputs_and_gradients(continuity, slack_penalty):
+    td = make_transitions(256)
+    torch.manual_seed(0)
+    model = ResidualDynamics(3, 1, hidden=(32, 32)).fit_normalization(td)
+    loss, slack = _loss(model, continuity, slack_penalty)
+    out = loss(td)
+    loss_keys = {k for k in out.keys() if k.startswith("loss_")}
+    expected = {"loss_dynamics"}
+    if continuity in ("sampling", "jacobian", "slack"):
+        expected.add("loss_lipschitz")
+    if continuity == "slack":
+        expected.add("loss_slack")
+        assert 0.0 <= float(out["kept_fraction"]) <= 1.0
+    assert loss_keys == expected
+    for key in loss_keys | {"mse"}:
+        assert out[key].ndim == 0 and torch.isfinite(out[key]), key
+    assert not out["mse"].requires_grad
+    # every parameter the optimiser will see gets a gradient, the slack network's included
+    params = list(model.net.parameters()) + (list(slack.parameters()) if slack is not None else [])
+    loss_params = set(map(id, loss.parameters()))
+    assert all(id(p) in loss_params for p in params)
+    _total(out).backward()
+    for p in params:
+        assert p.grad is not None and torch.isfinite(p.grad).all() and p.grad.abs().sum() > 0
+
+
+@pytest.mark.parametrize("continuity,slack_penalty", OPTIONS, ids=OPTION_IDS)
+def test_dynamics_loss_training_reduces_mse(continuity, slack_penalty):
+    td = make_transitions(512, seed=1)
+    torch.manual_seed(0)
+    model = ResidualDynamics(3, 1, hidden=(32, 32)).fit_normalization(td)
+    loss, _ = _loss(model, continuity, slack_penalty)
+    projection = SpectralProjection(model.net, cap=2.0) if continuity == "spectral" else None
+    opt = torch.optim.Adam(loss.parameters(), lr=3e-3)
+    with torch.no_grad():
+        before = float(loss(td)["mse"])
+    for _ in range(200):
+        out = loss(td[torch.randint(0, 512, (128,))])
+        opt.zero_grad()
+        _total(out).backward()
+        opt.step()
+        if projection is not None:
+            projection()
+    with torch.no_grad():
+        after = float(loss(td)["mse"])
+    assert after < 0.1 * before, (before, after)
+
+
+@pytest.mark.parametrize("penalty", ["sampling", "jacobian"])
+def test_lipschitz_penalty_zero_within_L_and_positive_for_tiny_L(penalty):
+    td = make_transitions(128)
+    torch.manual_seed(0)
+    model = ResidualDynamics(3, 1, hidden=(16, 16)).fit_normalization(td)
+    with torch.no_grad():
+        for layer in linear_layers(model.net):
+            layer.weight.mul_(0.2)
+    assert model.network_lipschitz_bound() < 0.5  # globally far below L = 2
+    within = DynamicsLoss(make_dynamics_module(model), continuity=penalty, lipschitz=2.0, penalty_weight=1.0)(td).detach()
+    assert float(within["loss_lipschitz"]) == 0.0 and float(within["lipschitz_violation"]) == 0.0
+    tiny = DynamicsLoss(make_dynamics_module(model), continuity=penalty, lipschitz=1e-6, penalty_weight=1.0)(td).detach()
+    assert float(tiny["loss_lipschitz"]) > 0.0
+    # the violation is about the local Jacobian norm, which is positive and below the global bound
+    assert 0.0 < float(tiny["lipschitz_violation"]) <= model.network_lipschitz_bound() + 1e-6
+    # and the same with the slack weighting
+    slack_loss, _ = _loss(model, "slack", penalty, lipschitz=1e-6, penalty_weight=1.0)
+    assert float(slack_loss(td)["loss_lipschitz"].detach()) > 0.0
+
+
+def test_dynamics_loss_rejects_bad_options():
+    model = ResidualDynamics(3, 1, hidden=(8,))
+    with pytest.raises(ValueError, match="continuity"):
+        DynamicsLoss(make_dynamics_module(model), continuity="smooth")
+    with pytest.raises(ValueError, match="slack_network"):
+        DynamicsLoss(make_dynamics_module(model), continuity="slack")
+    with pytest.raises(ValueError, match="slack_penalty"):
+        DynamicsLoss(make_dynamics_module(model), continuity="slack", slack_network=SlackNetwork(3), slack_penalty="l2")
+    assert set(CONTINUITY_OPTIONS) == {"none", "spectral", "sampling", "jacobian", "slack"}
+
+
+def test_slack_weights_start_by_keeping_everything():
+    slack = SlackNetwork(3)
+    w = slack(torch.randn(100, 3))
+    assert w.shape == (100,) and ((w > 0.5) & (w < 1)).all()
+
+
+# ------------------------------------------------------------------------------------ Lipschitz tools
+def _big_mlp(seed=0):
+    torch.manual_seed(seed)
+    model = ResidualDynamics(4, 2, hidden=(32, 16))
+    with torch.no_grad():
+        for layer in linear_layers(model.net):
+            layer.weight.mul_(10.0)
+    return model.net
+
+
+def test_spectral_projection_exact_caps_every_layer():
+    net = _big_mlp()
+    cap = 1.5
+    SpectralProjection(net, cap).exact()
+    norms = [float(torch.linalg.matrix_norm(l.weight.detach(), ord=2)) for l in linear_layers(net)]
+    assert len(norms) == 3 and all(n <= cap * (1 + 1e-5) for n in norms)
+    assert network_lipschitz_bound(net) <= cap ** len(norms) * (1 + 1e-5)
+
+
+def test_spectral_projection_power_iteration_converges_to_the_cap():
+    net = _big_mlp(1)
+    cap = 2.0
+    projection = SpectralProjection(net, cap)
+    for _ in range(30):
+        projection()
+    norms = [float(torch.linalg.matrix_norm(l.weight.detach(), ord=2)) for l in linear_layers(net)]
+    assert all(n <= cap * (1 + 1e-3) for n in norms), norms
+    assert all(n >= cap * (1 - 1e-3) for n in norms)  # they were all above: projected onto the cap, not below
+    assert network_lipschitz_bound(net) <= cap**3 * (1 + 3e-3)
+
+
+def test_spectral_projection_during_training_keeps_norms_near_the_cap():
+    td = make_transitions(256)
+    torch.manual_seed(0)
+    model = ResidualDynamics(3, 1, hidden=(32, 32)).fit_normalization(td)
+    loss = DynamicsLoss(make_dynamics_module(model), continuity="spectral")
+    cap = 0.8  # below what the data ask for, so the projection is active
+    projection = SpectralProjection(model.net, cap)
+    opt = torch.optim.Adam(loss.parameters(), lr=1e-2)
+    for _ in range(100):
+        out = loss(td)
+        opt.zero_grad()
+        out["loss_dynamics"].backward()
+        opt.step()
+        projection()
+    norms = [float(torch.linalg.matrix_norm(l.weight.detach(), ord=2)) for l in linear_layers(model.net)]
+    assert all(n <= cap * 1.05 for n in norms), norms
+    projection.exact()
+    assert model.network_lipschitz_bound() <= cap**3 * (1 + 1e-5)
+
+
+def test_spectral_projection_leaves_small_layers_alone():
+    net = _big_mlp()
+    with torch.no_grad():
+        for layer in linear_layers(net):
+            layer.weight.mul_(1e-3)
+    before = [l.weight.clone() for l in linear_layers(net)]
+    projection = SpectralProjection(net, 2.0)
+    projection()
+    projection.exact()
+    for w, l in zip(before, linear_layers(net)):
+        assert torch.equal(w, l.weight)
+
+
+def test_network_lipschitz_bound_is_the_product_of_layer_norms():
+    net = _big_mlp()
+    expected = 1.0
+    for layer in linear_layers(net):
+        expected *= float(torch.linalg.svdvals(layer.weight.double())[0])
+    assert network_lipschitz_bound(net) == pytest.approx(expected, rel=1e-5)
+
+
+@pytest.mark.parametrize("activation", ["tanh", "relu"])
+def test_jacobian_spectral_norm_matches_exact(activation):
+    torch.manual_seed(0)
+    mlp = ResidualDynamics(4, 1, hidden=(16, 16), activation=activation).net.double()
+    x = torch.randn(32, 5, dtype=torch.float64)
+    exact = _exact_jacobian_norm(mlp, x)
+    est = jacobian_spectral_norm(mlp, x, iterations=200, generator=torch.Generator().manual_seed(0))
+    assert est.shape == (32,)
+    torch.testing.assert_close(est, exact, rtol=1e-3, atol=0)
+    # few iterations underestimate (a power iteration never overshoots the top singular value)
+    rough = jacobian_spectral_norm(mlp, x, iterations=1, generator=torch.Generator().manual_seed(0))
+    assert (rough <= exact * (1 + 1e-9)).all()
+
+
+def test_jacobian_spectral_norm_differentiable():
+    torch.manual_seed(0)
+    mlp = ResidualDynamics(3, 1, hidden=(8,), activation="tanh").net
+    x = torch.randn(10, 4)
+    est = jacobian_spectral_norm(mlp, x, iterations=5, differentiable=True)
+    assert est.requires_grad
+    est.sum().backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in mlp.parameters() if p.ndim == 2)
+    assert not jacobian_spectral_norm(mlp, x, iterations=5).requires_grad

@@ -1,0 +1,272 @@
+"""CorrectiveLabeler: closed-form roots on a linear system, known-dynamics labels, outputs and rejection."""
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from ccil_rl.data.demos import collect_demonstrations
+from ccil_rl.labels.labeler import CorrectiveLabeler, oracle_label_error, residual_from_next_state
+from ccil_rl.labels.solvers import solve_fixed_point, solve_newton, state_jacobian
+from ccil_rl.modules.dynamics import ResidualDynamics
+from ccil_rl.tasks import get_task
+
+OUT_KEYS = ("observation", "action", "label_error", "distance", "accepted", "converged", "target_observation", "source_index")
+
+
+def _backtrack_root(A, B, s, a):
+    """``(I + A) s^G + B a = s*``."""
+    eye = torch.eye(A.shape[0], dtype=torch.float64)
+    return torch.linalg.solve(eye + A.double(), (s.double() - a.double() @ B.double().T).T).T
+
+
+# ----------------------------------------------------------------------------------- linear system
+@pytest.mark.parametrize("solver", ["fixed_point", "newton"])
+def test_backtrack_root_on_a_linear_system(linear_system, solver):
+    A, B, f, td = linear_system
+    labels = CorrectiveLabeler(f, mode="backtrack", solver=solver, tolerance=1e-6, max_iterations=100)(td)
+    assert labels["converged"].all() and labels["accepted"].all()
+    expected = _backtrack_root(A, B, td["observation"], td["action"])
+    torch.testing.assert_close(labels["observation"].double(), expected, atol=1e-5, rtol=0)
+    assert torch.equal(labels["action"], td["action"])  # BackTrack keeps the expert action
+    assert torch.equal(labels["target_observation"], td["observation"])
+    # the label really leads onto the expert state
+    torch.testing.assert_close(labels["observation"] + f(labels["observation"], labels["action"]), td["observation"], atol=1e-5, rtol=0)
+
+
+@pytest.mark.parametrize("solver", ["fixed_point", "newton"])
+def test_disturbed_action_root_on_a_linear_system(linear_system, solver):
+    A, B, f, td = linear_system
+    draws, delta = 4, 0.1
+    labels = CorrectiveLabeler(
+        f, mode="disturbed_action", solver=solver, num_draws=draws, action_noise=delta, tolerance=1e-6, max_iterations=100
+    )(td)
+    n = td.shape[0]
+    assert labels.shape[0] == n * draws and labels["converged"].all()
+    anchor_action = td["action"].repeat_interleave(draws, 0)
+    target = td["next", "observation"].repeat_interleave(draws, 0)
+    noise = labels["action"] - anchor_action
+    assert abs(float(noise.std()) - delta) < 0.1 * delta and abs(float(noise.mean())) < 0.1 * delta
+    # s^G = (I + A)^{-1}(s*_{t+1} − B (a* + Δ))
+    expected = _backtrack_root(A, B, target, labels["action"])
+    torch.testing.assert_close(labels["observation"].double(), expected, atol=1e-5, rtol=0)
+    assert torch.equal(labels["target_observation"], target)
+
+
+@pytest.mark.parametrize("mode", ["backtrack", "disturbed_action"])
+def test_explicit_is_one_fixed_point_step(linear_system, mode):
+    A, B, f, td = linear_system
+    draws = 3 if mode == "disturbed_action" else 1
+    labels = CorrectiveLabeler(f, mode=mode, solver="explicit", num_draws=draws, action_noise=0.05)(td)
+    obs = td["observation"].repeat_interleave(draws, 0)
+    target = td["observation"] if mode == "backtrack" else td["next", "observation"].repeat_interleave(draws, 0)
+    torch.testing.assert_close(labels["observation"], target - f(obs, labels["action"]))
+    assert labels["converged"].all()  # explicit labels are always "converged" when finite
+    one_step = solve_fixed_point(f, obs, labels["action"], target, tolerance=0.0, max_iterations=1)[0]
+    torch.testing.assert_close(labels["observation"], one_step)
+
+
+def test_solvers_directly(linear_system):
+    A, B, f, td = linear_system
+    s, a = td["observation"], td["action"]
+    expected = _backtrack_root(A, B, s, a).float()
+    for solve in (solve_fixed_point, solve_newton):
+        root, converged, residual = solve(f, s.clone(), a, s, tolerance=1e-6, max_iterations=100)
+        assert converged.all() and (residual <= 1e-6).all()
+        torch.testing.assert_close(root, expected, atol=1e-5, rtol=0)
+    # Newton on a linear map converges in one step
+    root, converged, _ = solve_newton(f, s.clone(), a, s, tolerance=1e-5, max_iterations=1)
+    assert converged.all()
+    # the per-sample Jacobian is A everywhere
+    jac = state_jacobian(f, s[:5], a[:5])
+    torch.testing.assert_close(jac, A.expand(5, -1, -1))
+
+
+def test_labeler_accepts_a_residual_dynamics_model(linear_system):
+    _, _, _, td = linear_system
+    torch.manual_seed(0)
+    model = ResidualDynamics(3, 2, hidden=(16,)).fit_normalization(td)
+    labeler = CorrectiveLabeler(model, mode="backtrack", solver="explicit")
+    labels = labeler(td)
+    with torch.no_grad():
+        expected = td["observation"] - model.residual(td["observation"], td["action"])
+    torch.testing.assert_close(labels["observation"], expected)
+
+
+# --------------------------------------------------------------------------------- known dynamics
+@pytest.fixture(scope="module")
+def pendulum_demos():
+    out = {}
+    for name in ("pendulum_cont", "pendulum_disc"):
+        task = get_task(name)
+        env = task.make_env(2, 0)
+        out[name] = collect_demonstrations(env, task.make_expert(), 2, 200)
+    return out
+
+
+@pytest.mark.parametrize(
+    "task_name,mode,solver",
+    [
+        ("pendulum_cont", "backtrack", "fixed_point"),
+        ("pendulum_cont", "backtrack", "newton"),
+        ("pendulum_cont", "disturbed_action", "fixed_point"),
+        ("pendulum_cont", "disturbed_action", "newton"),
+        ("pendulum_disc", "backtrack", "fixed_point"),
+        ("pendulum_disc", "disturbed_action", "fixed_point"),
+    ],
+)
+def test_known_dynamics_labels_land_on_expert_states(pendulum_demos, task_name, mode, solver):
+    task = get_task(task_name)
+    demos = pendulum_demos[task_name]
+    tol = 1e-5
+    labeler = CorrectiveLabeler(
+        residual_from_next_state(task.true_dynamics), mode=mode, solver=solver, num_draws=2, action_noise=1e-2,
+        tolerance=tol, action_low=task.action_low, action_high=task.action_high,
+    )
+    labels = labeler(demos)
+    assert labels["converged"].float().mean() >= 0.95
+    accepted = labels[labels["accepted"]]
+    error = oracle_label_error(accepted, task.true_dynamics)
+    assert (error <= tol * (1 + 1e-3) + 1e-7).all(), float(error.max())
+    # corrective: labels whose action differs from the expert's are off the expert states (a disturbed
+    # action at a saturated expert torque is clipped back onto it and then labels the expert state itself)
+    moved = (accepted["action"] - demos["action"][accepted["source_index"]]).abs().squeeze(-1) > 1e-3
+    if mode == "backtrack":
+        moved = torch.ones_like(moved)
+    assert moved.float().mean() > 0.3
+    assert (accepted["distance"][moved] > 0).float().mean() > 0.9
+
+
+def test_oracle_label_error_of_explicit_labels_is_second_order(pendulum_demos):
+    """An explicit BackTrack step on the true map misses the expert state by O(‖f‖·‖∂f/∂s‖), a small fraction of ‖f‖."""
+    task = get_task("pendulum_cont")
+    demos = pendulum_demos["pendulum_cont"]
+    labels = CorrectiveLabeler(residual_from_next_state(task.true_dynamics), mode="backtrack", solver="explicit")(demos)
+    error = oracle_label_error(labels, task.true_dynamics)
+    assert (error <= 0.5 * labels["distance"] + 1e-6).all()
+    assert float(error.mean()) > 0  # but not exact, unlike the implicit solvers
+
+
+# -------------------------------------------------------------------------------- output structure
+@pytest.mark.parametrize("mode", ["backtrack", "disturbed_action"])
+def test_output_keys_shapes_and_num_draws(linear_system, mode):
+    _, _, f, td = linear_system
+    n, draws = td.shape[0], 5
+    labels = CorrectiveLabeler(f, mode=mode, solver="fixed_point", num_draws=draws, action_noise=0.1)(td)
+    rows = n * draws if mode == "disturbed_action" else n
+    assert labels.batch_size == torch.Size([rows])
+    assert set(OUT_KEYS) <= set(labels.keys())
+    assert labels["observation"].shape == (rows, 3) and labels["action"].shape == (rows, 2)
+    assert labels["target_observation"].shape == (rows, 3)
+    for key in ("label_error", "distance", "accepted", "converged", "source_index"):
+        assert labels[key].shape == (rows,), key
+    assert labels["accepted"].dtype == torch.bool and labels["converged"].dtype == torch.bool
+    assert labels["source_index"].dtype == torch.int64
+    reps = draws if mode == "disturbed_action" else 1
+    assert torch.equal(labels["source_index"], torch.arange(n).repeat_interleave(reps))
+    torch.testing.assert_close(labels["distance"], (labels["observation"] - td["observation"][labels["source_index"]]).norm(dim=-1))
+    assert (labels["label_error"] >= 0).all() and torch.isfinite(labels["label_error"]).all()
+
+
+def test_label_error_is_local_lipschitz_times_gap(linear_system):
+    A, B, f, td = linear_system
+    labels = CorrectiveLabeler(f, mode="disturbed_action", solver="newton", num_draws=2, action_noise=0.1, power_iterations=100)(td)
+    joint_norm = float(torch.linalg.matrix_norm(torch.cat((A, B), 1), ord=2))
+    src = labels["source_index"]
+    gap = torch.cat((labels["observation"] - td["observation"][src], labels["action"] - td["action"][src]), -1).norm(dim=-1)
+    torch.testing.assert_close(labels["label_error"], joint_norm * gap, rtol=1e-3, atol=1e-7)
+
+
+def test_disturbed_actions_are_clipped_to_the_box(linear_system):
+    _, _, f, td = linear_system
+    labels = CorrectiveLabeler(
+        f, mode="disturbed_action", solver="explicit", num_draws=4, action_noise=5.0, action_low=-1.0, action_high=1.0
+    )(td)
+    assert (labels["action"] >= -1.0).all() and (labels["action"] <= 1.0).all()
+    assert (labels["action"] == 1.0).any() and (labels["action"] == -1.0).any()
+    low, high = torch.tensor([-0.5, -2.0]), torch.tensor([0.5, 2.0])
+    labels = CorrectiveLabeler(f, mode="disturbed_action", num_draws=4, action_noise=5.0, action_low=low, action_high=high)(td)
+    assert (labels["action"] >= low).all() and (labels["action"] <= high).all()
+
+
+def test_rejection_by_max_distance(linear_system):
+    _, _, f, td = linear_system
+    free = CorrectiveLabeler(f, mode="backtrack", solver="fixed_point")(td)
+    limit = float(free["distance"].median())
+    labels = CorrectiveLabeler(f, mode="backtrack", solver="fixed_point", max_distance=limit)(td)
+    assert torch.equal(labels["accepted"], labels["converged"] & (labels["distance"] <= limit))
+    assert 0.3 < float(labels["accepted"].float().mean()) < 0.7
+    torch.testing.assert_close(labels["observation"], free["observation"])  # rejection only marks
+
+
+@pytest.mark.parametrize("quantile", [0.25, 0.5, 0.9])
+def test_rejection_by_error_quantile(linear_system, quantile):
+    _, _, f, td = linear_system
+    labels = CorrectiveLabeler(
+        f, mode="disturbed_action", solver="fixed_point", num_draws=4, action_noise=0.1, error_quantile=quantile
+    )(td)
+    n = labels.shape[0]
+    kept = float(labels["accepted"].float().mean())
+    assert abs(kept - quantile) <= 2.0 / n + 1e-6
+    threshold = labels["label_error"][labels["accepted"]].max()
+    assert (labels["label_error"][~labels["accepted"]] >= threshold).all()  # the kept ones are the smallest
+
+
+def test_non_converged_roots_are_marked_and_rejected(linear_system):
+    _, _, f, td = linear_system
+    labels = CorrectiveLabeler(f, mode="backtrack", solver="fixed_point", max_iterations=1, tolerance=1e-9)(td)
+    assert not labels["converged"].any() and not labels["accepted"].any()
+    # a non-converged root falls back onto the expert state
+    torch.testing.assert_close(labels["observation"], td["observation"])
+    labels = CorrectiveLabeler(f, mode="disturbed_action", solver="newton", max_iterations=1, tolerance=1e-12, num_draws=2)(td)
+    assert not labels["accepted"][~labels["converged"]].any()
+
+
+def test_newton_marks_diverging_roots(linear_system):
+    """A residual whose root does not exist (s + f(s) = s* has no solution) never converges."""
+    _, _, _, td = linear_system
+    f = lambda s, a: -s + 1.0 + 0.0 * a.sum(-1, keepdim=True)  # s + f(s) ≡ 1: no root unless s* = 1
+    labels = CorrectiveLabeler(f, mode="backtrack", solver="fixed_point", max_iterations=5)(td)
+    assert not labels["converged"].any() and not labels["accepted"].any()
+
+
+def test_invalid_arguments_raise(linear_system):
+    _, _, f, _ = linear_system
+    with pytest.raises(ValueError, match="mode"):
+        CorrectiveLabeler(f, mode="sideways")
+    with pytest.raises(ValueError, match="solver"):
+        CorrectiveLabeler(f, solver="bisection")
+    for q in (1.5, -0.1):
+        with pytest.raises(ValueError, match="error_quantile"):
+            CorrectiveLabeler(f, error_quantile=q)
+    with pytest.raises(ValueError, match="num_draws"):
+        CorrectiveLabeler(f, num_draws=0)
+
+
+def test_labels_are_reproducible_by_seed(linear_system):
+    _, _, f, td = linear_system
+    make = lambda seed: CorrectiveLabeler(f, mode="disturbed_action", num_draws=3, action_noise=0.1, seed=seed)(td)
+    assert torch.equal(make(0)["action"], make(0)["action"])
+    assert not torch.equal(make(0)["action"], make(1)["action"])
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="package bug: the action draws share one generator with the power iteration of label_error, "
+    "chunk by chunk, so the labels change with chunk_size (a memory knob)",
+)
+def test_labels_do_not_depend_on_chunk_size(linear_system):
+    _, _, f, td = linear_system
+    kwargs = dict(mode="disturbed_action", num_draws=3, action_noise=0.1, seed=1)
+    whole = CorrectiveLabeler(f, **kwargs)(td)
+    chunked = CorrectiveLabeler(f, chunk_size=50, **kwargs)(td)
+    torch.testing.assert_close(chunked["action"], whole["action"])
+    torch.testing.assert_close(chunked["observation"], whole["observation"])
+
+
+def test_chunking_keeps_everything_but_the_draws(linear_system):
+    _, _, f, td = linear_system
+    whole = CorrectiveLabeler(f, mode="backtrack", solver="newton")(td)
+    chunked = CorrectiveLabeler(f, mode="backtrack", solver="newton", chunk_size=37)(td)
+    torch.testing.assert_close(chunked["observation"], whole["observation"])
+    assert torch.equal(chunked["source_index"], whole["source_index"])

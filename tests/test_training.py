@@ -1,0 +1,196 @@
+"""Offline training through the TorchRL Trainer, the mixed expert/generated buffer, BC learning."""
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.objectives import BCLoss
+from torchrl.record.loggers import CSVLogger
+
+from ccil_rl.data.buffers import make_buffer, make_mixed_buffer
+from ccil_rl.modules.policy import make_bc_policy
+from ccil_rl.training import make_offline_trainer
+
+LOW, HIGH = torch.tensor([-3.0]), torch.tensor([3.0])
+W = torch.tensor([[0.8, -0.5, 0.3]])
+
+
+def _linear_data(n=512, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    obs = torch.randn(n, 3, generator=g)
+    return TensorDict({"observation": obs, "action": obs @ W.T}, batch_size=[n])
+
+
+def _bc(data, hidden=(32, 32)):
+    policy = make_bc_policy(3, 1, LOW, HIGH, hidden=hidden, observations=data["observation"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        loss = BCLoss(policy, loss_function="mse")
+    return policy, loss
+
+
+def _mse(policy, data):
+    with torch.no_grad():
+        return float((policy.module(data["observation"]) - data["action"]).pow(2).mean())
+
+
+def test_trainer_runs_the_requested_optimiser_steps():
+    data = _linear_data()
+    _, loss = _bc(data)
+    calls = []
+    trainer = make_offline_trainer(
+        loss, make_buffer(data), optim_steps=30, batch_size=32, steps_per_iteration=10, progress_bar=False,
+        post_optim=lambda: calls.append(1),
+    )
+    trainer.train()
+    assert len(calls) == 30  # post_optim runs after every optimiser step
+    steps = {float(state["step"]) for state in trainer.optimizer.state.values()}
+    assert steps == {30.0}
+    with pytest.raises(ValueError, match="optim_steps"):
+        make_offline_trainer(loss, make_buffer(data), optim_steps=0, batch_size=32)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="package bug: make_offline_trainer runs ceil(optim_steps / steps_per_iteration) * steps_per_iteration "
+    "steps (30 for optim_steps=25, steps_per_iteration=10), more than the optim_steps it promises and reports",
+)
+def test_trainer_runs_exactly_optim_steps_when_not_a_multiple():
+    data = _linear_data()
+    _, loss = _bc(data)
+    calls = []
+    trainer = make_offline_trainer(
+        loss, make_buffer(data), optim_steps=25, batch_size=32, steps_per_iteration=10, progress_bar=False,
+        post_optim=lambda: calls.append(1),
+    )
+    trainer.train()
+    assert len(calls) == 25
+
+
+def test_trainer_reduces_the_bc_loss():
+    data = _linear_data()
+    policy, loss = _bc(data)
+    before = _mse(policy, data)
+    make_offline_trainer(loss, make_buffer(data), optim_steps=200, batch_size=64, lr=3e-3, progress_bar=False).train()
+    after = _mse(policy, data)
+    assert after < 0.1 * before, (before, after)
+
+
+def _read_scalars(path: Path) -> list[tuple[float, float]]:
+    return [tuple(map(float, line.split(","))) for line in path.read_text().splitlines() if line]
+
+
+def test_trainer_logs_csv_scalars_and_evaluates_periodically(tmp_path):
+    data = _linear_data()
+    policy, loss = _bc(data)
+    logger = CSVLogger(exp_name="bc", log_dir=str(tmp_path))
+    steps_done, evaluated_at = [0], []
+
+    def evaluation():
+        evaluated_at.append(steps_done[0])
+        return {"val_mse": _mse(policy, data)}
+
+    trainer = make_offline_trainer(
+        loss, make_buffer(data), optim_steps=50, batch_size=32, steps_per_iteration=10, progress_bar=False,
+        logger=logger, post_optim=lambda: steps_done.__setitem__(0, steps_done[0] + 1),
+        evaluation=evaluation, evaluation_interval=2,
+    )
+    trainer.train()
+    # every second iteration of 10 steps, and at the last one
+    assert evaluated_at == [20, 40, 50]
+    scalars = tmp_path / "bc" / "scalars"
+    loss_rows = _read_scalars(scalars / "loss_bc.csv")
+    assert len(loss_rows) >= 1 and all(torch.isfinite(torch.tensor(v)) for _, v in loss_rows)
+    val_rows = _read_scalars(scalars / "val_mse.csv")
+    assert len(val_rows) >= 1 and all(v >= 0 for _, v in val_rows)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="package bug: make_offline_trainer passes log_interval=1 to the torchrl Trainer, which logs a key only "
+    "when more than log_interval iterations have passed since its last log, so every other evaluation (and the "
+    "final one) is computed but never written, and a one-iteration run (budget=smoke) logs nothing at all",
+)
+def test_trainer_logs_every_evaluation(tmp_path):
+    data = _linear_data()
+    policy, loss = _bc(data)
+    logger = CSVLogger(exp_name="bc", log_dir=str(tmp_path))
+    calls = []
+    trainer = make_offline_trainer(
+        loss, make_buffer(data), optim_steps=30, batch_size=32, steps_per_iteration=10, progress_bar=False,
+        logger=logger, evaluation=lambda: (calls.append(1), {"val_mse": _mse(policy, data)})[1], evaluation_interval=1,
+    )
+    trainer.train()
+    assert len(calls) == 3
+    assert len(_read_scalars(tmp_path / "bc" / "scalars" / "val_mse.csv")) == 3
+
+
+def _tagged(n, tag, m=1):
+    obs = torch.full((n, 3), float(tag))
+    return TensorDict({"observation": obs, "action": torch.zeros(n, m), "extra": torch.zeros(n)}, batch_size=[n])
+
+
+@pytest.mark.parametrize("fraction,batch,expert_rows", [(0.25, 64, 16), (0.5, 33, 16), (0.9, 10, 9)])
+def test_mixed_buffer_samples_the_exact_expert_fraction(fraction, batch, expert_rows):
+    mixed = make_mixed_buffer(make_buffer(_tagged(100, 1)), _tagged(300, -1), expert_fraction=fraction)
+    for _ in range(20):
+        sample = mixed.sample(batch)
+        assert sample.shape[0] == batch
+        assert int((sample["observation"][:, 0] == 1).sum()) == expert_rows
+        assert int((sample["observation"][:, 0] == -1).sum()) == batch - expert_rows
+    assert set(sample.keys()) == {"observation", "action"}  # no "index" key, no extra keys
+
+
+def test_mixed_buffer_by_size():
+    mixed = make_mixed_buffer(make_buffer(_tagged(100, 1)), _tagged(400, -1), expert_fraction=None)
+    sample = mixed.sample(50)
+    assert int((sample["observation"][:, 0] == 1).sum()) == 10  # 100 / (100 + 400) of every batch
+
+
+def test_bc_policy_learns_a_linear_map():
+    torch.manual_seed(0)
+    train, test = _linear_data(1024, seed=0), _linear_data(256, seed=1)
+    policy, loss = _bc(train, hidden=(64, 64))
+    make_offline_trainer(loss, make_buffer(train), optim_steps=600, batch_size=128, lr=3e-3, progress_bar=False).train()
+    assert _mse(policy, test) < 1e-2 * float(test["action"].var())
+    # the policy is an Actor reading observation and writing action, inside the box
+    out = policy(TensorDict({"observation": test["observation"]}, batch_size=[256]))
+    assert out["action"].shape == (256, 1)
+
+
+def test_bc_tanh_output_stays_in_the_box():
+    data = _linear_data(64)
+    policy = make_bc_policy(3, 1, LOW, HIGH, hidden=(8,), tanh_output=True, observations=data["observation"])
+    with torch.no_grad():
+        for p in policy.parameters():
+            p.mul_(100)
+        action = policy.module(100 * torch.randn(500, 3))
+    assert (action.abs() <= 3.0).all()
+
+
+def _train_once(seed):
+    torch.manual_seed(seed)
+    data = _linear_data(256)
+    policy, loss = _bc(data)
+    make_offline_trainer(loss, make_buffer(data), optim_steps=40, batch_size=32, steps_per_iteration=20, progress_bar=False).train()
+    return [p.detach().clone() for p in policy.parameters()]
+
+
+def test_same_seed_gives_identical_parameters():
+    a, b, c = _train_once(0), _train_once(0), _train_once(1)
+    assert all(torch.equal(x, y) for x, y in zip(a, b))
+    assert not all(torch.equal(x, z) for x, z in zip(a, c))
+
+
+def test_trainer_checkpoint(tmp_path):
+    data = _linear_data(128)
+    _, loss = _bc(data)
+    ckpt = tmp_path / "ckpt"
+    make_offline_trainer(
+        loss, make_buffer(data), optim_steps=20, batch_size=16, steps_per_iteration=10, progress_bar=False,
+        checkpoint_dir=ckpt, checkpoint_interval=1,
+    ).train()
+    assert ckpt.exists() and any(ckpt.iterdir() if ckpt.is_dir() else [ckpt])
