@@ -113,6 +113,14 @@ def test_smoke_pendulum_cont(smoke_cont):
     assert "results:" in smoke_cont["proc"].stdout
 
 
+def test_smoke_pendulum_disc_one_seed(tmp_path):
+    """The discontinuous task (slack dynamics) end to end; one seed keeps the default suite short."""
+    run = _smoke("pendulum_disc", tmp_path / "disc", "seeds=[0]")
+    check_results(run["results"], "pendulum_disc", [0], SMOKE_EPISODES)
+    assert run["results"]["config"]["dynamics"]["continuity"] == "slack"
+
+
+@pytest.mark.slow
 def test_smoke_pendulum_disc(tmp_path):
     run = _smoke("pendulum_disc", tmp_path / "disc")
     check_results(run["results"], "pendulum_disc", SMOKE_SEEDS, SMOKE_EPISODES)
@@ -188,17 +196,7 @@ ERROR_CASES = {
     "unknown_key": (["dynamics.lipschitzz=3"], "hydra", ["lipschitzz"]),
     "bad_type": (["dynamics.batch_size=abc"], "hydra", ["batch_size", "abc"]),
     "nan_demos": (["data.source=npz", "data.path={bad_npz}"], "config", ["data.path", "observation", "non-finite"]),
-    "validation_takes_everything": (["data.validation_fraction=0.9", "seeds=[0]", "method=ccil"], "config", ["validation_fraction"]),
 }
-XFAIL = {
-    "validation_takes_everything": pytest.mark.xfail(
-        strict=True,
-        reason="package bug: data.validation_fraction=0.9 with budget=smoke's 4 episodes puts every episode in "
-        "the validation split; the empty training split crashes ReplayBuffer.extend with a traceback",
-    ),
-}
-
-
 @pytest.fixture(scope="module")
 def error_runs(tmp_path_factory):
     """All error cases at once, two processes at a time (each pays the torch import)."""
@@ -213,7 +211,7 @@ def error_runs(tmp_path_factory):
         return dict(pool.map(one, ERROR_CASES))
 
 
-@pytest.mark.parametrize("case", [pytest.param(c, marks=XFAIL.get(c, ())) for c in ERROR_CASES])
+@pytest.mark.parametrize("case", list(ERROR_CASES))
 def test_bad_input_exits_cleanly(error_runs, case):
     proc = error_runs[case]
     _, kind, words = ERROR_CASES[case]
@@ -281,4 +279,19 @@ def test_missing_logger_backend_is_a_user_error(tmp_path):
         pytest.skip("tensorboard is installed here")
     cfg = compose_cfg(*TINY[:-1], "logger.backend=tensorboard")
     with pytest.raises(CCILError, match="logger.backend"):
+        pipeline.run(cfg, tmp_path / "run")
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="package bug: data.validation_fraction=0.9 with budget=smoke's 4 episodes puts every episode in the "
+    "validation split (split_episodes rounds 3.6 up to all 4); the empty training split then crashes "
+    "ReplayBuffer.extend, and the CLI prints a traceback instead of a one-line error",
+)
+def test_validation_split_leaving_no_training_data_is_a_user_error(tmp_path):
+    from ccil_rl import pipeline
+    from ccil_rl.errors import CCILError
+
+    cfg = compose_cfg("budget=smoke", "method=ccil", "seeds=[0]", "progress=false", "logger.backend=none", "data.validation_fraction=0.9")
+    with pytest.raises(CCILError, match="validation_fraction"):
         pipeline.run(cfg, tmp_path / "run")

@@ -276,7 +276,7 @@ def test_network_lipschitz_bound_is_the_product_of_layer_norms():
     net = _big_mlp()
     expected = 1.0
     for layer in linear_layers(net):
-        expected *= float(torch.linalg.svdvals(layer.weight.double())[0])
+        expected *= float(torch.linalg.svdvals(layer.weight.detach().double())[0])
     assert network_lipschitz_bound(net) == pytest.approx(expected, rel=1e-5)
 
 

@@ -252,3 +252,22 @@ def test_true_dynamics_equals_env_step(task_name):
     torch.testing.assert_close(r["next", "observation"], task.true_dynamics(r["observation"], r["action"]), rtol=0, atol=0)
     if task_name == "pendulum_disc":
         assert not torch.allclose(task.true_dynamics(s, a)[:128], P.pendulum_step(s, a)[:128])
+
+
+def test_set_seed_matches_the_constructor_seed():
+    env = P.PendulumSwingupEnv(3, seed=1)
+    env.set_seed(5)
+    torch.testing.assert_close(env.reset()["observation"], P.PendulumSwingupEnv(3, seed=5).reset()["observation"])
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="package bug: PendulumSwingupEnv(seed=None) (the constructor default) calls torch.seed(), which "
+    "re-seeds torch's *global* generator non-deterministically and so breaks a caller's torch.manual_seed",
+)
+def test_unseeded_env_leaves_the_global_rng_alone():
+    torch.manual_seed(0)
+    expected = torch.rand(3)
+    torch.manual_seed(0)
+    P.PendulumSwingupEnv(2)
+    assert torch.equal(torch.rand(3), expected)

@@ -193,4 +193,6 @@ def test_trainer_checkpoint(tmp_path):
         loss, make_buffer(data), optim_steps=20, batch_size=16, steps_per_iteration=10, progress_bar=False,
         checkpoint_dir=ckpt, checkpoint_interval=1,
     ).train()
-    assert ckpt.exists() and any(ckpt.iterdir() if ckpt.is_dir() else [ckpt])
+    assert ckpt.is_dir()
+    written = [str(p.relative_to(ckpt)) for p in ckpt.rglob("*")]
+    assert any("loss_module" in p for p in written) and any("optim" in p for p in written), written

@@ -1,0 +1,80 @@
+"""Cost of one dynamics training step with each continuity option, relative to plain MSE.
+
+Batch 1024, residual MLP 512×512, Adam; obs/action dims 11/3 (Hopper), 39/4 (MetaWorld), 105/8 (Ant).
+Options at their config defaults (``conf/dynamics/*.yaml``). The spectral option includes its projection.
+
+``python benchmarks/dynamics.py [--steps 30]``
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+from tensordict import TensorDict
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import case, emit  # noqa: E402
+
+from ccil_rl.modules.dynamics import ResidualDynamics, make_dynamics_module  # noqa: E402
+from ccil_rl.modules.lipschitz import SpectralProjection  # noqa: E402
+from ccil_rl.modules.slack import SlackNetwork  # noqa: E402
+from ccil_rl.objectives.dynamics import DynamicsLoss  # noqa: E402
+from ccil_rl.config import DynamicsConfig  # noqa: E402
+
+CONF = Path(__file__).resolve().parents[1] / "conf" / "dynamics"
+
+
+def option_config(name: str) -> DynamicsConfig:
+    merged = OmegaConf.merge(OmegaConf.structured(DynamicsConfig), OmegaConf.load(CONF / f"{name}.yaml"))
+    return merged
+
+
+def step_time(obs_dim: int, act_dim: int, option: str, steps: int, batch: int = 1024) -> float:
+    torch.manual_seed(0)
+    cfg = option_config(option)
+    td = TensorDict({"observation": torch.randn(batch, obs_dim), "action": torch.randn(batch, act_dim),
+                     ("next", "observation"): torch.randn(batch, obs_dim)}, [batch])
+    model = ResidualDynamics(obs_dim, act_dim, (512, 512)).fit_normalization(td)
+    loss = DynamicsLoss(make_dynamics_module(model), continuity=cfg.continuity, lipschitz=cfg.lipschitz,
+                        penalty_weight=cfg.penalty_weight, sampling_sigma=cfg.sampling_sigma, num_samples=cfg.num_samples,
+                        power_iterations=cfg.power_iterations, penalty_fraction=cfg.penalty_fraction,
+                        slack_network=SlackNetwork(obs_dim) if cfg.continuity == "slack" else None,
+                        slack_penalty=cfg.slack_penalty)
+    projection = SpectralProjection(model.net, cfg.spectral_cap) if cfg.continuity == "spectral" else None
+    optim = torch.optim.Adam(loss.parameters(), 1e-3)
+    import time
+
+    times = []
+    for i in range(steps + 5):
+        start = time.perf_counter()
+        out = loss(td)
+        sum(v for k, v in out.items() if k.startswith("loss_")).backward()
+        optim.step()
+        optim.zero_grad()
+        if projection is not None:
+            projection()
+        if i >= 5:
+            times.append(time.perf_counter() - start)
+    times.sort()
+    return sum(times[: max(1, len(times) // 2)]) / max(1, len(times) // 2)  # mean of the faster half
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=30)
+    args = parser.parse_args()
+    cases = []
+    for obs_dim, act_dim in ((11, 3), (39, 4), (105, 8)):
+        # options interleaved with the reference so machine noise hits both alike
+        for option in ("spectral", "sampling", "jacobian", "slack"):
+            ref = step_time(obs_dim, act_dim, "none", args.steps)
+            ours = step_time(obs_dim, act_dim, option, args.steps)
+            cases.append(case(f"{option}_{obs_dim}x{act_dim}", 1000 * ours, 1000 * ref, "ms/step", higher_is_better=False))
+    emit("dynamics", cases, batch=1024, hidden=[512, 512])
+
+
+if __name__ == "__main__":
+    main()

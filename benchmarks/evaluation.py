@@ -1,0 +1,53 @@
+"""Evaluation throughput (env steps per second, policy included) against raw simulator stepping.
+
+Pendulum: ``evaluate_policy`` (TorchRL env, batched BC policy, reward and step counting) on one batch of
+pendulums, against the bare one-step map on the same batch (no policy, no TorchRL).
+
+``python benchmarks/evaluation.py [--envs 100000] [--steps 500]``
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import best_time, case, emit  # noqa: E402
+
+from ccil_rl.envs.pendulum import pendulum_step  # noqa: E402
+from ccil_rl.evaluation import evaluate_policy  # noqa: E402
+from ccil_rl.modules.policy import make_bc_policy  # noqa: E402
+from ccil_rl.tasks import get_task  # noqa: E402
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--envs", type=int, default=100_000)
+    parser.add_argument("--steps", type=int, default=500)
+    args = parser.parse_args()
+    task = get_task("pendulum_cont")
+    policy = make_bc_policy(3, 1, task.action_low, task.action_high)
+    n, t = args.envs, args.steps
+
+    def ours():
+        evaluate_policy(task.make_env, policy, episodes=n, max_steps=t, seed=0, success_fn=task.success_fn)
+
+    state = torch.rand(n, 3)
+    torque = torch.zeros(n, 1)
+
+    @torch.no_grad()
+    def raw():
+        s = state
+        for _ in range(t):
+            s = pendulum_step(s, torque)
+
+    ours_rate = n * t / best_time(ours, repeats=2)
+    raw_rate = n * t / best_time(raw, repeats=2)
+    emit("evaluation", [case("pendulum", ours_rate, raw_rate, "env steps/s", higher_is_better=True)],
+         envs=n, steps=t, target="pendulum ≥ 1,000,000 env steps/s with the policy")
+
+
+if __name__ == "__main__":
+    main()
