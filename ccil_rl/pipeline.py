@@ -6,6 +6,7 @@ finished seed (reused when a killed run is started again with the same config) a
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import json
 import math
 import os
@@ -26,9 +27,11 @@ from torchrl.objectives import BCLoss
 from torchrl.record.loggers import Logger, get_logger
 
 from ccil_rl.config import METHODS, validate_config
+from ccil_rl.errors import ConfigError
 from ccil_rl.data.buffers import DYNAMICS_KEYS, make_buffer, make_mixed_buffer
 from ccil_rl.data.demos import (
     collect_demonstrations,
+    fingerprint,
     load_demonstrations,
     save_demonstrations,
     select_episodes,
@@ -332,6 +335,16 @@ def _validation_return(task: TaskSpec, seed: int, episodes: int = 10) -> Callabl
 
 
 # ---------------------------------------------------------------------------------------- whole run
+_LOGGER_PACKAGES = {"tensorboard": "tensorboard", "wandb": "wandb"}
+
+
+def check_logger_backend(backend: str) -> None:
+    """Fail early, in one line, when the chosen logger's package is not installed."""
+    package = _LOGGER_PACKAGES.get(backend)
+    if package is not None and importlib.util.find_spec(package) is None:
+        raise ConfigError(f"logger.backend: '{backend}' needs the {package} package (pip install {package}), or use csv")
+
+
 def config_hash(cfg: DictConfig) -> str:
     container = OmegaConf.to_container(cfg, resolve=True)
     for key in _NON_RESULT_FIELDS:
@@ -369,9 +382,14 @@ def run(cfg: DictConfig, run_dir: str | Path) -> dict:
     if cfg.threads is not None:
         torch.set_num_threads(cfg.threads)
     run_dir = Path(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=run_dir, delete=True)
+        probe.close()
+    except OSError as err:
+        raise ConfigError(f"hydra.run.dir: cannot write to '{run_dir}' ({err.strerror})") from None
     seeds = list(cfg.seeds if cfg.seeds is not None else cfg.budget.seeds)
-    digest = config_hash(cfg)
+    check_logger_backend(cfg.logger.backend)
     start = time.perf_counter()
     timings: dict[str, float] = defaultdict(float)
 
@@ -379,6 +397,8 @@ def run(cfg: DictConfig, run_dir: str | Path) -> dict:
     demos = prepare_demonstrations(cfg, task)
     save_demonstrations(demos, run_dir / "demos.npz")
     timings["demos"] = time.perf_counter() - t
+    # finished seeds are reused only for the same config and the very same demonstrations
+    digest = f"{config_hash(cfg)}-{fingerprint(demos)}"
 
     per_seed = []
     for seed in seeds:

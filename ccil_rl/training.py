@@ -45,12 +45,20 @@ class OfflineIterator:
 
 
 class BufferSampler:
-    """``process_optim_batch`` hook: ignore the collector's batch and sample from a buffer."""
+    """``process_optim_batch`` hook: ignore the collector's batch and sample from a buffer.
 
-    def __init__(self, buffer: SampleSource, batch_size: int) -> None:
+    After ``total_steps`` samples it raises ``StopIteration``, which ends the Trainer's inner loop, so
+    exactly ``total_steps`` optimiser steps run whatever the iteration size.
+    """
+
+    def __init__(self, buffer: SampleSource, batch_size: int, total_steps: int) -> None:
         self.buffer, self.batch_size = buffer, batch_size
+        self.remaining = total_steps
 
     def __call__(self, batch: TensorDictBase) -> TensorDictBase:
+        if self.remaining <= 0:
+            raise StopIteration
+        self.remaining -= 1
         return self.buffer.sample(self.batch_size)
 
 
@@ -116,10 +124,10 @@ def make_offline_trainer(
         optimization_stepper=DefaultOptimizationStepper(),
         logger=logger,
         progress_bar=progress_bar,
-        log_interval=1,
+        log_interval=0,  # the Trainer logs when more than log_interval iterations have passed
         **kwargs,
     )
-    trainer.register_op("process_optim_batch", BufferSampler(buffer, batch_size))
+    trainer.register_op("process_optim_batch", BufferSampler(buffer, batch_size, optim_steps))
     if post_optim is not None:
         trainer.register_op("post_optim", post_optim)
     if evaluation is not None:

@@ -78,7 +78,6 @@ def check_results(results: dict, task: str, seeds: list[int], episodes: int, met
     if "ccil" in methods:
         assert labels["generated"] > 0 and 0 < labels["accepted"] <= labels["generated"]
         assert _is_number(labels["label_error_mean"]) and labels["label_error_mean"] >= 0
-        assert labels["oracle_label_error_mean"] is None or _is_number(labels["oracle_label_error_mean"])
         assert _is_number(labels["oracle_label_error_mean"])  # the pendulum has true dynamics
     timings = results["timings_s"]
     for key in ("demos", "dynamics", "labels", "policies", "evaluation", "total"):
@@ -197,6 +196,8 @@ ERROR_CASES = {
     "bad_type": (["dynamics.batch_size=abc"], "hydra", ["batch_size", "abc"]),
     "nan_demos": (["data.source=npz", "data.path={bad_npz}"], "config", ["data.path", "observation", "non-finite"]),
 }
+
+
 @pytest.fixture(scope="module")
 def error_runs(tmp_path_factory):
     """All error cases at once, two processes at a time (each pays the torch import)."""
@@ -243,12 +244,6 @@ def compose_cfg(*overrides: str):
 TINY = ["budget=smoke", "method=bc", "seeds=[0]", "budget.eval_episodes=2", "budget.max_policy_steps=5", "progress=false", "logger.backend=none"]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="package bug: the resume cache key (config_hash) covers data.path but not the file's contents, so "
-    "after the demonstration file changes a rerun in the same directory silently reuses the old seeds' scores "
-    "(results.json then reports the new demonstrations next to scores trained on the old ones)",
-)
 def test_resume_notices_a_changed_demonstration_file(tmp_path):
     from ccil_rl import pipeline
 
@@ -264,11 +259,6 @@ def test_resume_notices_a_changed_demonstration_file(tmp_path):
     assert second["methods"] == fresh["methods"]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="package bug: logger.backend=tensorboard passes validate_config, but without the optional tensorboard "
-    "package torchrl's get_logger raises ImportError, which the CLI prints as a traceback",
-)
 def test_missing_logger_backend_is_a_user_error(tmp_path):
     import importlib.util
 
@@ -282,16 +272,9 @@ def test_missing_logger_backend_is_a_user_error(tmp_path):
         pipeline.run(cfg, tmp_path / "run")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="package bug: data.validation_fraction=0.9 with budget=smoke's 4 episodes puts every episode in the "
-    "validation split (split_episodes rounds 3.6 up to all 4); the empty training split then crashes "
-    "ReplayBuffer.extend, and the CLI prints a traceback instead of a one-line error",
-)
-def test_validation_split_leaving_no_training_data_is_a_user_error(tmp_path):
+def test_validation_split_always_leaves_training_data(tmp_path):
     from ccil_rl import pipeline
-    from ccil_rl.errors import CCILError
 
     cfg = compose_cfg("budget=smoke", "method=ccil", "seeds=[0]", "progress=false", "logger.backend=none", "data.validation_fraction=0.9")
-    with pytest.raises(CCILError, match="validation_fraction"):
-        pipeline.run(cfg, tmp_path / "run")
+    result = pipeline.run(cfg, tmp_path / "run")
+    assert result["dynamics"][0]["optim_steps"] > 0

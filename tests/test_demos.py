@@ -379,11 +379,6 @@ def test_select_episodes_keeps_whole_episodes():
         select_episodes(td, 6)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="package bug: validate_demonstrations never checks the set's final transition, so a last episode "
-    "whose last transition lacks next.done (a truncated or mis-built file) passes validation",
-)
 def test_validate_rejects_a_final_episode_without_done(demos):
     demos["next", "done"][-1] = False
     with pytest.raises(DataError, match="done"):

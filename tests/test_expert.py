@@ -79,5 +79,6 @@ def test_expert_holds_the_pendulum_upright():
     env = task.make_env(4, seed=0)
     td = env.reset()
     td["observation"] = _state(torch.tensor([math.pi - 0.05, math.pi + 0.05, math.pi, math.pi]), torch.tensor([0.1, -0.1, 0.3, -0.3]))
+    td["state"] = td["observation"].clone()
     rollout = env.rollout(200, task.make_expert(), tensordict=td, auto_reset=False, break_when_any_done=False)
     assert is_upright(rollout["next", "observation"], tolerance=0.1).all()

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import pytest
 import torch
-from tensordict import TensorDict
 
 from ccil_rl.data.demos import collect_demonstrations
 from ccil_rl.labels.labeler import CorrectiveLabeler, oracle_label_error, residual_from_next_state
@@ -250,11 +249,6 @@ def test_labels_are_reproducible_by_seed(linear_system):
     assert not torch.equal(make(0)["action"], make(1)["action"])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="package bug: the action draws share one generator with the power iteration of label_error, "
-    "chunk by chunk, so the labels change with chunk_size (a memory knob)",
-)
 def test_labels_do_not_depend_on_chunk_size(linear_system):
     _, _, f, td = linear_system
     kwargs = dict(mode="disturbed_action", num_draws=3, action_noise=0.1, seed=1)

@@ -75,6 +75,7 @@ def test_torque_is_clamped():
     env = P.make_pendulum_env(16, seed=0)
     td = env.reset()
     td["observation"] = s
+    td["state"] = s.clone()
     td["action"] = big
     out = env.step(td)
     torch.testing.assert_close(out["next", "observation"], P.pendulum_step(s, torch.full((16, 1), 3.0)))
@@ -104,7 +105,7 @@ def test_env_reward_is_of_the_pre_step_state():
     td = env.reset()
     s = _state([0.0, math.pi, 2.0], [0.0, 1.0, -2.0])
     a = torch.tensor([[0.0], [1.0], [-3.0]])
-    td["observation"], td["action"] = s, a
+    td["observation"], td["state"], td["action"] = s, s.clone(), a
     out = env.step(td)
     torch.testing.assert_close(out["next", "reward"], P.pendulum_reward(s, a))
     assert float(out["next", "reward"][0]) == pytest.approx(-0.5 * math.pi**2, abs=1e-5)
@@ -243,7 +244,7 @@ def test_true_dynamics_equals_env_step(task_name):
     s = _state(theta, omega)
     a = (torch.rand(256, 1, generator=g) * 2 - 1) * 4
     td = env.reset()
-    td["observation"], td["action"] = s, a
+    td["observation"], td["state"], td["action"] = s, s.clone(), a
     out = env.step(td)
     torch.testing.assert_close(out["next", "observation"], task.true_dynamics(s, a), rtol=0, atol=0)
     torch.testing.assert_close(out["next", "observation"], env.base_env.true_dynamics(s, a), rtol=0, atol=0)
@@ -260,11 +261,6 @@ def test_set_seed_matches_the_constructor_seed():
     torch.testing.assert_close(env.reset()["observation"], P.PendulumSwingupEnv(3, seed=5).reset()["observation"])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="package bug: PendulumSwingupEnv(seed=None) (the constructor default) calls torch.seed(), which "
-    "re-seeds torch's *global* generator non-deterministically and so breaks a caller's torch.manual_seed",
-)
 def test_unseeded_env_leaves_the_global_rng_alone():
     torch.manual_seed(0)
     expected = torch.rand(3)

@@ -53,11 +53,6 @@ def test_trainer_runs_the_requested_optimiser_steps():
         make_offline_trainer(loss, make_buffer(data), optim_steps=0, batch_size=32)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="package bug: make_offline_trainer runs ceil(optim_steps / steps_per_iteration) * steps_per_iteration "
-    "steps (30 for optim_steps=25, steps_per_iteration=10), more than the optim_steps it promises and reports",
-)
 def test_trainer_runs_exactly_optim_steps_when_not_a_multiple():
     data = _linear_data()
     _, loss = _bc(data)
@@ -108,12 +103,6 @@ def test_trainer_logs_csv_scalars_and_evaluates_periodically(tmp_path):
     assert len(val_rows) >= 1 and all(v >= 0 for _, v in val_rows)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="package bug: make_offline_trainer passes log_interval=1 to the torchrl Trainer, which logs a key only "
-    "when more than log_interval iterations have passed since its last log, so every other evaluation (and the "
-    "final one) is computed but never written, and a one-iteration run (budget=smoke) logs nothing at all",
-)
 def test_trainer_logs_every_evaluation(tmp_path):
     data = _linear_data()
     policy, loss = _bc(data)

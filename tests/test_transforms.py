@@ -143,12 +143,6 @@ def test_eval_perturbation_rejects_negative_sizes():
         EvalPerturbation(0.0, -0.1)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="package bug: PendulumSwingupEnv reads its physical state from the input tensordict's 'observation', "
-    "which EvalPerturbation has already perturbed, so observation noise leaks into the simulated dynamics "
-    "(s_{t+1} = F((1−σ)s_t + σu_t, a_t) instead of F(s_t, a_t)); only the policy input should be perturbed",
-)
 def test_eval_perturbation_does_not_change_the_physics():
     sigma, n, steps = 0.2, 6, 20
     expert = make_pendulum_expert()

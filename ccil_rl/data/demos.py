@@ -6,6 +6,7 @@ No transition crosses an episode boundary: each episode's last transition has ``
 """
 from __future__ import annotations
 
+import hashlib
 import os
 import tempfile
 import zipfile
@@ -214,6 +215,8 @@ def validate_demonstrations(
     if (changes & ~done[:-1]).any():
         row = int(torch.nonzero(changes & ~done[:-1])[0])
         raise DataError(f"{source}: transition {row} ends episode {int(episode[row])} without next.done set")
+    if not bool(done[-1]):
+        raise DataError(f"{source}: the last transition ({done.shape[0] - 1}) ends episode {int(episode[-1])} without next.done set")
     if (done[:-1] & ~changes).any():
         row = int(torch.nonzero(done[:-1] & ~changes)[0])
         raise DataError(f"{source}: transition {row} is marked done but episode {int(episode[row])} continues after it")
@@ -224,6 +227,14 @@ def validate_demonstrations(
         row = int(torch.nonzero(inside & (gap > 1e-5))[0])
         raise DataError(f"{source}: transition {row}'s next observation is not transition {row + 1}'s observation inside episode {int(episode[row])}")
     return td
+
+
+def fingerprint(td: TensorDictBase) -> str:
+    """A short content hash of a demonstration set (observations, actions, next observations, episodes)."""
+    digest = hashlib.sha256()
+    for key in ("observation", "action", ("next", "observation"), "episode"):
+        digest.update(td.get(key).contiguous().numpy().tobytes())
+    return digest.hexdigest()[:16]
 
 
 def num_episodes(td: TensorDictBase) -> int:
@@ -240,15 +251,18 @@ def select_episodes(td: TensorDictBase, count: int) -> TensorDictBase:
 
 
 def split_episodes(td: TensorDictBase, validation_fraction: float, seed: int) -> tuple[TensorDictBase, TensorDictBase]:
-    """Split by whole episodes into (train, validation); validation gets at least one episode."""
+    """Split by whole episodes into (train, validation).
+
+    With a positive fraction, validation gets at least one episode and training keeps at least one; with a
+    single episode or a zero fraction, both are the whole set (the error is then a training error).
+    """
     ids = td["episode"].unique()
+    if validation_fraction <= 0 or len(ids) < 2:
+        return td, td
     generator = torch.Generator().manual_seed(seed)
     perm = ids[torch.randperm(len(ids), generator=generator)]
-    n_val = max(1, int(round(validation_fraction * len(ids)))) if len(ids) > 1 else 0
-    val_ids = perm[:n_val]
-    in_val = torch.isin(td["episode"], val_ids)
-    if n_val == 0:
-        return td, td
+    n_val = min(max(1, int(round(validation_fraction * len(ids)))), len(ids) - 1)
+    in_val = torch.isin(td["episode"], perm[:n_val])
     return td[~in_val], td[in_val]
 
 

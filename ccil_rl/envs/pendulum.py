@@ -11,6 +11,7 @@ rest of the step is integrated from the wall. No trajectory ever passes through 
 from __future__ import annotations
 
 import math
+import random
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -122,6 +123,8 @@ class PendulumSwingupEnv(EnvBase):
         wall_angle: angle of the wall that reverses the velocity (None: no wall).
         seed: seed of the reset distribution θ ~ U(−1, 1), θ̇ ~ U(−0.5, 0.5).
 
+    The observation is the state ``[sin θ, cos θ, θ̇]``; the env also emits it as ``state``, which is what it
+    integrates, so a transform that perturbs ``observation`` changes what the policy sees, not the physics.
     The env never terminates; :func:`make_pendulum_env` adds the 500-step truncation.
     """
 
@@ -138,8 +141,11 @@ class PendulumSwingupEnv(EnvBase):
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.wall_angle = wall_angle
         n = num_envs
+        # the physical state travels under its own key, so observation transforms (noise) never alter it
         self.observation_spec = Composite(
-            observation=Unbounded(shape=(n, 3), dtype=torch.float32, device=device), shape=(n,)
+            observation=Unbounded(shape=(n, 3), dtype=torch.float32, device=device),
+            state=Unbounded(shape=(n, 3), dtype=torch.float32, device=device),
+            shape=(n,),
         )
         self.action_spec = Bounded(-MAX_TORQUE, MAX_TORQUE, shape=(n, 1), dtype=torch.float32, device=device)
         self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=device)
@@ -151,23 +157,24 @@ class PendulumSwingupEnv(EnvBase):
         return pendulum_step(observation, action, self.wall_angle)
 
     def _set_seed(self, seed: int | None) -> None:
-        self.rng.manual_seed(int(seed) if seed is not None else torch.seed() % (2**63))
+        # an unseeded env draws its seed from the OS, leaving torch's global generator alone
+        self.rng.manual_seed(int(seed) if seed is not None else random.SystemRandom().getrandbits(63))
 
     def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:
         n = self.batch_size
         theta = torch.rand(n, generator=self.rng, device=self.device) * 2 - 1
         omega = torch.rand(n, generator=self.rng, device=self.device) - 0.5
         obs = torch.stack((theta.sin(), theta.cos(), omega), dim=-1)
-        return TensorDict({"observation": obs}, batch_size=n, device=self.device)
+        return TensorDict({"observation": obs, "state": obs.clone()}, batch_size=n, device=self.device)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        obs = tensordict.get("observation")
+        state = tensordict.get("state")
         action = tensordict.get("action")
-        reward = pendulum_reward(obs, action)
-        nxt = self.true_dynamics(obs, action)
+        reward = pendulum_reward(state, action)
+        nxt = self.true_dynamics(state, action)
         done = torch.zeros((*self.batch_size, 1), dtype=torch.bool, device=self.device)
         return TensorDict(
-            {"observation": nxt, "reward": reward, "done": done, "terminated": done.clone()},
+            {"observation": nxt, "state": nxt.clone(), "reward": reward, "done": done, "terminated": done.clone()},
             batch_size=self.batch_size,
             device=self.device,
         )

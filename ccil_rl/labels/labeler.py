@@ -130,13 +130,14 @@ class CorrectiveLabeler(TensorDictModuleBase):
             self.residual_fn, init, action, target, tolerance=self.tolerance, max_iterations=self.max_iterations
         )
 
-    def _label_chunk(self, obs: torch.Tensor, act: torch.Tensor, nxt: torch.Tensor) -> dict[str, torch.Tensor]:
+    def _label_chunk(
+        self, obs: torch.Tensor, act: torch.Tensor, nxt: torch.Tensor, noise: torch.Tensor, probe: torch.Tensor
+    ) -> dict[str, torch.Tensor]:
         if self.mode == "backtrack":
             label_action, target, anchor_obs, anchor_act = act, obs, obs, act
         else:
             reps = self.num_draws
             anchor_obs, anchor_act = obs.repeat_interleave(reps, 0), act.repeat_interleave(reps, 0)
-            noise = torch.randn(anchor_act.shape, generator=self.generator) * self.action_noise
             label_action = self._clip_action(anchor_act + noise)
             target = nxt.repeat_interleave(reps, 0)
         state, converged, root_error = self._solve(anchor_obs, label_action, target)
@@ -145,7 +146,7 @@ class CorrectiveLabeler(TensorDictModuleBase):
         # the local Lipschitz figure depends on the expert point only: once per transition, not per draw
         joint = lambda x: self.residual_fn(x[..., : obs.shape[-1]], x[..., obs.shape[-1]:])
         local_l = jacobian_spectral_norm(
-            joint, torch.cat((obs, act), -1), iterations=self.power_iterations, generator=self.generator
+            joint, torch.cat((obs, act), -1), iterations=self.power_iterations, init=probe
         ).repeat_interleave(self.num_draws, 0)
         gap = torch.cat((state - anchor_obs, label_action - anchor_act), -1).norm(dim=-1)
         return {
@@ -163,9 +164,15 @@ class CorrectiveLabeler(TensorDictModuleBase):
         obs = tensordict.get("observation").float()
         act = tensordict.get("action").float()
         nxt = tensordict.get(("next", "observation")).float()
+        # every random draw is made up front, so labels do not depend on the chunking
+        n, draws = obs.shape[0], self.num_draws
+        noise = torch.randn((n * draws, act.shape[-1]), generator=self.generator) * self.action_noise
+        probe = torch.randn((n, obs.shape[-1] + act.shape[-1]), generator=self.generator)
+        c = self.chunk_size
         chunks = [
-            self._label_chunk(obs[i : i + self.chunk_size], act[i : i + self.chunk_size], nxt[i : i + self.chunk_size])
-            for i in range(0, obs.shape[0], self.chunk_size)
+            self._label_chunk(obs[i : i + c], act[i : i + c], nxt[i : i + c],
+                              noise[i * draws : (i + c) * draws], probe[i : i + c])
+            for i in range(0, n, c)
         ]
         out = {k: torch.cat([c[k] for c in chunks]) for k in chunks[0]}
         n = out["observation"].shape[0]

@@ -33,19 +33,23 @@ class SpectralProjection:
     matrix-vector products; :meth:`exact` projects with exact norms (used once at the end of training).
     """
 
-    def __init__(self, module: nn.Module, cap: float, iterations: int = 2) -> None:
+    def __init__(self, module: nn.Module, cap: float, iterations: int = 2, first_iterations: int = 30) -> None:
         self.layers = linear_layers(module)
         self.cap = float(cap)
         self.iterations = iterations
+        self.first_iterations = first_iterations
+        self._warm = False
         generator = torch.Generator().manual_seed(0)
         self._u = [nn.functional.normalize(torch.randn(l.weight.shape[0], generator=generator), dim=0) for l in self.layers]
 
     @torch.no_grad()
     def __call__(self) -> None:
+        iterations = self.iterations if self._warm else self.first_iterations
+        self._warm = True
         for i, layer in enumerate(self.layers):
             w = layer.weight
             u = self._u[i]
-            for _ in range(self.iterations):
+            for _ in range(iterations):
                 v = nn.functional.normalize(w.t() @ u, dim=0)
                 u = nn.functional.normalize(w @ v, dim=0)
             self._u[i] = u
@@ -66,13 +70,14 @@ def jacobian_spectral_norm(
     iterations: int = 2,
     differentiable: bool = False,
     generator: torch.Generator | None = None,
+    init: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Per-sample ``‖∂fn/∂x‖₂`` at each row of ``x`` by power iteration (``fn`` acts row-wise).
 
     With ``differentiable``, the last Jacobian-vector product keeps the graph so the estimate can be
-    penalised; the power iterations themselves run without it.
+    penalised; the power iterations themselves run without it. ``init`` gives the starting vectors.
     """
-    v = torch.randn(x.shape, generator=generator, dtype=x.dtype, device=x.device)
+    v = init if init is not None else torch.randn(x.shape, generator=generator, dtype=x.dtype, device=x.device)
     v = nn.functional.normalize(v, dim=-1)
     with torch.no_grad():
         x0 = x.detach()
