@@ -2,23 +2,15 @@
 from __future__ import annotations
 
 import json
-import platform
+import os
 import time
 from typing import Callable
 
-import torch
+from ccil_rl.pipeline import environment_info
 
 
 def machine() -> dict:
-    cpu = platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    import os
-
-    return {"cpu": cpu, "cores": os.cpu_count(), "threads": torch.get_num_threads(), "torch": torch.__version__}
+    return {**environment_info(), "cores": os.cpu_count()}
 
 
 def best_time(fn: Callable[[], object], repeats: int = 3) -> float:

@@ -82,13 +82,17 @@ def main() -> None:
     tol = 1e-5
     cases, agreement = [], {}
     for name, solver in (("backtrack_explicit", "explicit"), ("backtrack_implicit", "newton")):
-        labeler = CorrectiveLabeler(model, mode="backtrack", solver=solver, tolerance=tol)
+        # like for like: the reference computes no label_error, so neither do we here
+        labeler = CorrectiveLabeler(model, mode="backtrack", solver=solver, tolerance=tol, estimate_error=False)
         ours_time = best_time(lambda: labeler(data), repeats=2)
         ours = labeler(data)
         ref_time = best_time(lambda: reference_labels(model, obs[sub], act[sub], obs[sub], implicit=solver == "newton", tol=tol), repeats=1)
         ref = reference_labels(model, obs[sub], act[sub], obs[sub], implicit=solver == "newton", tol=tol)
         agreement[name] = float((ours["observation"][sub] - ref).abs().max())
         cases.append(case(name, data.shape[0] / ours_time, args.reference_samples / ref_time, "labels/s", higher_is_better=True))
+    full = CorrectiveLabeler(model, mode="backtrack", solver="explicit", tolerance=tol)
+    full_rate = data.shape[0] / best_time(lambda: full(data), repeats=2)
+    cases.append(case("backtrack_explicit_with_label_error", full_rate, cases[0]["reference"], "labels/s", higher_is_better=True))
     emit("labels", cases, max_abs_difference=agreement, transitions=data.shape[0],
          reference_samples=args.reference_samples, model="ResidualDynamics(11, 3, 512x512)")
 

@@ -1,7 +1,8 @@
 """Tables and plots from the committed raw results: ``python scripts/make_report.py``.
 
-Reads ``results/<task>.json`` (written by ``python -m ccil_rl``), rewrites the README's results section
-between its markers and draws ``results/returns.png`` (per-seed returns per method and task).
+Reads ``results/<task>.json`` (written by ``python -m ccil_rl``) and ``results/benchmarks/*.json`` (printed by
+``benchmarks/*.py``), rewrites the README's results and performance sections between their markers and draws
+``results/returns.png`` (per-seed returns per method and task).
 """
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ NAMES = {"bc": "BC", "noisebc": "NoiseBC", "ccil": "CCIL"}
 
 
 def load_results(directory: Path) -> list[dict]:
-    return [json.loads(p.read_text()) for p in sorted(directory.glob("*.json"))]
+    return [json.loads(p.read_text()) for p in sorted(directory.glob("*.json"))]  # results/<task>.json only
 
 
 def _pct(x) -> str:
@@ -52,6 +53,14 @@ def results_markdown(results: list[dict]) -> str:
             f"| {r['task']} | {r['budget']} | {len(r['seeds'])} × {episodes} | "
             f"{r['expert']['return_mean']:.0f} ({_pct(r['expert']['success_rate'])}) | " + " | ".join(cells) + f" | {comp_cell} |"
         )
+    lines += [""]
+    for r in results:
+        comp = r["comparisons"].get("ccil_vs_bc")
+        if comp:
+            verdict = "higher" if comp["mean_difference"] > 0 else "lower"
+            significance = "significant at 5%" if comp["p_value"] < 0.05 else "not significant at 5%"
+            lines.append(f"- {r['task']}: CCIL's mean return is {verdict} than BC's by {abs(comp['mean_difference']):.0f} "
+                         f"({comp['wins']}/{comp['seeds']} seeds, p = {comp['p_value']:.3f}, {significance}).")
     lines += ["", "Per-seed mean returns (seed order as listed):", ""]
     for r in results:
         lines.append(f"- **{r['task']}**, seeds {r['seeds']}:")
@@ -75,6 +84,18 @@ def results_markdown(results: list[dict]) -> str:
         eps_cell = f"{eps:.2e}" if eps is not None else "–"
         loc_cell = f"{loc:.3f}" if loc is not None else "–"
         lines.append(f"| {r['task']} | {lab['accepted']} / {lab['generated']} | {dist:.2e} | {oracle_cell} | {eps_cell} | {loc_cell} |")
+    diagnostics = sorted((ROOT / "results" / "diagnostics").glob("*.json"))
+    if diagnostics:
+        lines += ["", "Label coverage against BC's drift (`scripts/diagnose_labels.py`, development seed, `budget=default`; "
+                  "distances in units of the expert data's per-dimension std; medians):", "",
+                  "| task | BC rollouts: distance to nearest expert state (p50 / p90) | labels, task default | "
+                  "DisturbedAction δ=0.1 | δ=1 | BackTrack (Newton) |", "|---|---|---|---|---|---|"]
+        for path in diagnostics:
+            d = json.loads(path.read_text())
+            drift = d["bc_rollouts"]["drift_std_units"]
+            med = lambda name: f"{d['labels'][name]['distance_std_units']['p50']:.1e}" if "distance_std_units" in d["labels"].get(name, {}) else "–"
+            lines.append(f"| {d['task']} | {drift['p50']:.1e} / {drift['p90']:.1e} | {med('task default')} | "
+                         f"{med('disturbed_action δ=0.1')} | {med('disturbed_action δ=1')} | {med('backtrack newton')} |")
     env = results[0]["environment"] if results else {}
     lines += [
         "",
@@ -105,11 +126,31 @@ def plot_returns(results: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
-def update_readme(readme: Path, section: str) -> None:
+def performance_markdown(directory: Path) -> str | None:
+    """A table of the committed benchmark outputs (``results/benchmarks/<name>.json``)."""
+    files = sorted(directory.glob("*.json"))
+    if not files:
+        return None
+    lines = ["| benchmark | case | ours | reference | ratio |", "|---|---|---|---|---|"]
+    machines = set()
+    for path in files:
+        bench = json.loads(path.read_text())
+        m = bench["machine"]
+        machines.add(f"{m['cpu']}, {m['cores']} cores, {m['threads']} torch thread(s), torch {m['torch']}")
+        for c in bench["cases"]:
+            better = "higher is better" if c.get("higher_is_better") else "lower is better"
+            lines.append(f"| {bench['benchmark']} | {c['name']} | {c['ours']:.4g} {c['unit']} | {c['reference']:.4g} {c['unit']} | "
+                         f"{c['ratio']:.3g}× ({better}) |")
+    lines += ["", "Machine: " + "; ".join(sorted(machines)) + ". Reproduce with `python benchmarks/<name>.py > results/benchmarks/<name>.json`."]
+    return "\n".join(lines)
+
+
+def update_readme(readme: Path, marker: str, section: str) -> None:
     text = readme.read_text()
-    new, count = re.subn(r"(<!-- results:begin -->\n).*?(\n<!-- results:end -->)", lambda m: m.group(1) + section + m.group(2), text, flags=re.S)
+    pattern = rf"(<!-- {marker}:begin -->\n).*?(\n<!-- {marker}:end -->)"
+    new, count = re.subn(pattern, lambda m: m.group(1) + section + m.group(2), text, flags=re.S)
     if count != 1:
-        sys.exit("README.md: results markers not found")
+        sys.exit(f"README.md: {marker} markers not found")
     readme.write_text(new)
 
 
@@ -122,7 +163,10 @@ def main() -> None:
     if not results:
         sys.exit(f"no {args.results}/*.json to report")
     plot_returns(results, args.results / "returns.png")
-    update_readme(args.readme, results_markdown(results))
+    update_readme(args.readme, "results", results_markdown(results))
+    performance = performance_markdown(args.results / "benchmarks")
+    if performance is not None:
+        update_readme(args.readme, "performance", performance)
     print(f"reported {len(results)} task(s)")
 
 

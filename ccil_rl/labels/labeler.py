@@ -56,6 +56,8 @@ class CorrectiveLabeler(TensorDictModuleBase):
         action_low, action_high: the action box; disturbed actions are clipped to it.
         chunk_size: transitions processed per batch (bounds memory).
         power_iterations: power-iteration steps for the local Lipschitz figure of ``label_error``.
+        estimate_error: compute ``label_error`` (the costliest part of explicit labels); when False it is
+            NaN and ``error_quantile`` cannot be used.
         seed: seed of the action draws.
 
     Reads ``observation``, ``action``, ``("next", "observation")``; returns a *new* TensorDict of labels with
@@ -87,6 +89,7 @@ class CorrectiveLabeler(TensorDictModuleBase):
         action_high: torch.Tensor | float | None = None,
         chunk_size: int = 65536,
         power_iterations: int = 5,
+        estimate_error: bool = True,
         seed: int = 0,
     ) -> None:
         super().__init__()
@@ -98,6 +101,8 @@ class CorrectiveLabeler(TensorDictModuleBase):
             raise ValueError(f"num_draws must be at least 1, got {num_draws}")
         if error_quantile is not None and not 0.0 <= error_quantile <= 1.0:
             raise ValueError(f"error_quantile must be in [0, 1], got {error_quantile}")
+        if error_quantile is not None and not estimate_error:
+            raise ValueError("error_quantile filters on label_error, which needs estimate_error=True")
         if isinstance(residual_fn, ResidualDynamics):
             self.model = residual_fn
             residual_fn = residual_fn.residual
@@ -111,6 +116,7 @@ class CorrectiveLabeler(TensorDictModuleBase):
         self.action_high = None if action_high is None else torch.as_tensor(action_high, dtype=torch.float32)
         self.chunk_size = chunk_size
         self.power_iterations = power_iterations
+        self.estimate_error = estimate_error
         self.generator = torch.Generator().manual_seed(seed)
 
     def _clip_action(self, action: torch.Tensor) -> torch.Tensor:
@@ -143,11 +149,14 @@ class CorrectiveLabeler(TensorDictModuleBase):
         state, converged, root_error = self._solve(anchor_obs, label_action, target)
         converged = converged & torch.isfinite(state).all(-1)
         state = torch.where(converged[..., None], state, anchor_obs)
-        # the local Lipschitz figure depends on the expert point only: once per transition, not per draw
-        joint = lambda x: self.residual_fn(x[..., : obs.shape[-1]], x[..., obs.shape[-1]:])
-        local_l = jacobian_spectral_norm(
-            joint, torch.cat((obs, act), -1), iterations=self.power_iterations, init=probe
-        ).repeat_interleave(self.num_draws, 0)
+        if self.estimate_error:
+            # the local Lipschitz figure depends on the expert point only: once per transition, not per draw
+            joint = lambda x: self.residual_fn(x[..., : obs.shape[-1]], x[..., obs.shape[-1]:])
+            local_l = jacobian_spectral_norm(
+                joint, torch.cat((obs, act), -1), iterations=self.power_iterations, init=probe
+            ).repeat_interleave(self.num_draws, 0)
+        else:
+            local_l = torch.full(state.shape[:-1], float("nan"))
         gap = torch.cat((state - anchor_obs, label_action - anchor_act), -1).norm(dim=-1)
         return {
             "observation": state,
