@@ -2,11 +2,15 @@
 from __future__ import annotations
 
 import json
+import logging
 import os
 import time
 from typing import Callable
 
 from ccil_rl.pipeline import environment_info
+
+
+logging.getLogger("torchrl").setLevel(logging.WARNING)  # stdout carries the JSON only
 
 
 def machine() -> dict:

@@ -81,13 +81,14 @@ def main() -> None:
     sub = slice(0, args.reference_samples)
     tol = 1e-5
     cases, agreement = [], {}
-    for name, solver in (("backtrack_explicit", "explicit"), ("backtrack_implicit", "newton")):
+    for name, solver in (("backtrack_explicit", "explicit"), ("backtrack_implicit", "fixed_point"),
+                         ("backtrack_implicit_newton", "newton")):
         # like for like: the reference computes no label_error, so neither do we here
         labeler = CorrectiveLabeler(model, mode="backtrack", solver=solver, tolerance=tol, estimate_error=False)
         ours_time = best_time(lambda: labeler(data), repeats=2)
         ours = labeler(data)
-        ref_time = best_time(lambda: reference_labels(model, obs[sub], act[sub], obs[sub], implicit=solver == "newton", tol=tol), repeats=1)
-        ref = reference_labels(model, obs[sub], act[sub], obs[sub], implicit=solver == "newton", tol=tol)
+        ref_time = best_time(lambda: reference_labels(model, obs[sub], act[sub], obs[sub], implicit=solver != "explicit", tol=tol), repeats=1)
+        ref = reference_labels(model, obs[sub], act[sub], obs[sub], implicit=solver != "explicit", tol=tol)
         agreement[name] = float((ours["observation"][sub] - ref).abs().max())
         cases.append(case(name, data.shape[0] / ours_time, args.reference_samples / ref_time, "labels/s", higher_is_better=True))
     full = CorrectiveLabeler(model, mode="backtrack", solver="explicit", tolerance=tol)

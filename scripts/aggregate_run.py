@@ -24,6 +24,8 @@ def main() -> None:
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--out", type=Path, default=None, help="default: RUN_DIR/results.json")
     parser.add_argument("--seeds", type=int, nargs="*", default=None, help="default: the budget's seeds")
+    parser.add_argument("--accept-hashes", nargs="*", default=(),
+                        help="config hashes allowed besides the majority one (seeds run with configs known to be equivalent)")
     args = parser.parse_args()
     cfg = OmegaConf.load(args.run_dir / ".hydra" / "config.yaml")
     seeds = args.seeds if args.seeds else list(cfg.budget.seeds)
@@ -35,8 +37,8 @@ def main() -> None:
             sys.exit(f"error: {path} is missing: seed {seed} has not finished")
         per_seed.append(json.loads(path.read_text()))
     hashes = {r["config_hash"] for r in per_seed}
-    if len(hashes) != 1:
-        sys.exit(f"error: the seed files come from different configs ({sorted(hashes)})")
+    if len(hashes - set(args.accept_hashes)) > 1:
+        sys.exit(f"error: the seed files come from different configs ({sorted(hashes)}); see --accept-hashes")
     demos = load_demonstrations(args.run_dir / "demos.npz")
     timings: dict[str, float] = {}
     for r in per_seed:
@@ -46,6 +48,7 @@ def main() -> None:
         timings.setdefault(key, 0.0)
     timings["total"] = sum(timings.values())
     results = aggregate(cfg, get_task(cfg.task.name), seeds, per_seed, demos, timings)
+    results["config_hashes"] = {r["seed"]: r["config_hash"] for r in per_seed}
     results["timings_note"] = "sum of the per-seed stage timings (seeds may have run in parallel jobs); demos not included"
     write_json(args.out or args.run_dir / "results.json", results)
     print(format_table(results))

@@ -49,12 +49,16 @@ def main() -> None:
     parser.add_argument("--task", default="pendulum_cont")
     parser.add_argument("--seed", type=int, default=0, help="a development seed")
     parser.add_argument("--episodes", type=int, default=50)
+    parser.add_argument("--demos", type=int, default=None, help="cap on the demonstrations (default: the task's count)")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "diagnostics")
     args = parser.parse_args()
 
     register_configs()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose("config", overrides=[f"task={args.task}", "budget=default", "progress=false"])
+        overrides = [f"task={args.task}", "budget=default", "progress=false"]
+        if args.demos is not None:
+            overrides.append(f"budget.demos={args.demos}")
+        cfg = compose("config", overrides=overrides)
     task = get_task(cfg.task.name)
     torch.manual_seed(args.seed)
     demos = prepare_demonstrations(cfg, task)
@@ -90,7 +94,8 @@ def main() -> None:
     success = task.success_fn(rollout).float().mean().item() if task.success_fn else None
 
     out = {
-        "task": task.name, "seed": args.seed, "budget": "default", "dynamics": dyn,
+        "task": task.name, "seed": args.seed, "budget": "default", "demonstrations": int(demos["episode"].unique().numel()),
+        "dynamics": dyn,
         "labels": label_report,
         "bc_rollouts": {"episodes": args.episodes, "success_rate": success, "drift_std_units": quantiles(drift)},
     }

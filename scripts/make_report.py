@@ -87,13 +87,16 @@ def results_markdown(results: list[dict]) -> str:
     diagnostics = sorted((ROOT / "results" / "diagnostics").glob("*.json"))
     if diagnostics:
         lines += ["", "Label coverage against BC's drift (`scripts/diagnose_labels.py`, development seed, `budget=default`; "
-                  "distances in units of the expert data's per-dimension std; medians):", "",
-                  "| task | BC rollouts: distance to nearest expert state (p50 / p90) | labels, task default | "
+                  "distances in units of the expert data's per-dimension std; median / 90th percentile):", "",
+                  "| task | BC rollouts: distance to the nearest expert state | labels, task default | "
                   "DisturbedAction δ=0.1 | δ=1 | BackTrack (Newton) |", "|---|---|---|---|---|---|"]
         for path in diagnostics:
             d = json.loads(path.read_text())
             drift = d["bc_rollouts"]["drift_std_units"]
-            med = lambda name: f"{d['labels'][name]['distance_std_units']['p50']:.1e}" if "distance_std_units" in d["labels"].get(name, {}) else "–"
+            def med(name: str) -> str:
+                q = d["labels"].get(name, {}).get("distance_std_units")
+                return f"{q['p50']:.1e} / {q['p90']:.1e}" if q else "–"
+
             lines.append(f"| {d['task']} | {drift['p50']:.1e} / {drift['p90']:.1e} | {med('task default')} | "
                          f"{med('disturbed_action δ=0.1')} | {med('disturbed_action δ=1')} | {med('backtrack newton')} |")
     env = results[0]["environment"] if results else {}

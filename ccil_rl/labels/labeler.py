@@ -129,7 +129,12 @@ class CorrectiveLabeler(TensorDictModuleBase):
     def _solve(self, init, action, target):
         if self.solver == "explicit":
             state = target - self.residual_fn(init, action)
-            res = (state + self.residual_fn(state, action) - target).norm(dim=-1)
+            # how far the explicit label is from the exact root costs one more pass; part of the error figures
+            res = (
+                (state + self.residual_fn(state, action) - target).norm(dim=-1)
+                if self.estimate_error
+                else torch.full(state.shape[:-1], float("nan"))
+            )
             return state, torch.isfinite(state).all(-1), res
         solve = solve_newton if self.solver == "newton" else solve_fixed_point
         return solve(
