@@ -38,16 +38,22 @@ def solve_fixed_point(
     tolerance: float,
     max_iterations: int,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Iterate ``s ← target − f(s, a)``; converged samples are frozen. Returns (s, converged, ‖residual‖)."""
+    """Iterate ``s ← target − f(s, a)``, one model pass per iteration on the unconverged samples only
+    (the same pass gives the residual ``s + f(s, a) − target``). Returns (s, converged, ‖residual‖)."""
     state = init.clone()
-    for _ in range(max_iterations):
-        res = root_residual(fn, state, action, target).norm(dim=-1)
-        active = res > tolerance
-        if not bool(active.any()):
+    residual_norm = torch.full(state.shape[:-1], float("inf"), dtype=state.dtype, device=state.device)
+    active = torch.arange(state.shape[0], device=state.device)
+    for iteration in range(max_iterations + 1):
+        s, a, t = state[active], action[active], target[active]
+        fs = fn(s, a)
+        res = (s + fs - t).norm(dim=-1)
+        residual_norm[active] = res
+        unfinished = ~(res <= tolerance)
+        if iteration == max_iterations or not bool(unfinished.any()):
             break
-        state = torch.where(active[..., None], target - fn(state, action), state)
-    res = root_residual(fn, state, action, target).norm(dim=-1)
-    return state, torch.isfinite(res) & (res <= tolerance), res
+        active = active[unfinished]
+        state[active] = (t - fs)[unfinished]
+    return state, torch.isfinite(residual_norm) & (residual_norm <= tolerance), residual_norm
 
 
 def solve_newton(
