@@ -88,8 +88,8 @@ def results_markdown(results: list[dict]) -> str:
     if diagnostics:
         lines += ["", "Label coverage against BC's drift (`scripts/diagnose_labels.py`, development seed, `budget=default`; "
                   "distances in units of the expert data's per-dimension std; median / 90th percentile):", "",
-                  "| task | BC rollouts: distance to the nearest expert state | labels, task default | "
-                  "DisturbedAction δ=0.1 | δ=1 | BackTrack (Newton) |", "|---|---|---|---|---|---|"]
+                  "| task | demos | BC rollouts: distance to the nearest expert state | labels, task default | "
+                  "DisturbedAction δ=0.1 | δ=1 | BackTrack (Newton) |", "|---|---|---|---|---|---|---|"]
         for path in diagnostics:
             d = json.loads(path.read_text())
             drift = d["bc_rollouts"]["drift_std_units"]
@@ -97,7 +97,7 @@ def results_markdown(results: list[dict]) -> str:
                 q = d["labels"].get(name, {}).get("distance_std_units")
                 return f"{q['p50']:.1e} / {q['p90']:.1e}" if q else "–"
 
-            lines.append(f"| {d['task']} | {drift['p50']:.1e} / {drift['p90']:.1e} | {med('task default')} | "
+            lines.append(f"| {d['task']} | {d.get('demonstrations', '?')} | {drift['p50']:.1e} / {drift['p90']:.1e} | {med('task default')} | "
                          f"{med('disturbed_action δ=0.1')} | {med('disturbed_action δ=1')} | {med('backtrack newton')} |")
     env = results[0]["environment"] if results else {}
     lines += [
