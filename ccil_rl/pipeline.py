@@ -408,14 +408,20 @@ def run(cfg: DictConfig, run_dir: str | Path) -> dict:
             cached = {"config_hash": digest, **run_seed(cfg, task, demos, seed, run_dir)}
             write_json(seed_file, cached)
         per_seed.append(cached)
-        for key, value in cached["timings_s"].items():
-            timings[key] += value
+    timings.update(stage_timings(per_seed))
     timings["total"] = time.perf_counter() - start
-    for key in ("dynamics", "labels", "policies", "evaluation"):
-        timings.setdefault(key, 0.0)
     results = aggregate(cfg, task, seeds, per_seed, demos, dict(timings))
     write_json(run_dir / "results.json", results)
     return results
+
+
+def stage_timings(per_seed: list[dict]) -> dict[str, float]:
+    """Per-stage seconds summed over seeds (every stage present, 0 where it did not run)."""
+    timings = dict.fromkeys(("dynamics", "labels", "policies", "evaluation"), 0.0)
+    for result in per_seed:
+        for key, value in result["timings_s"].items():
+            timings[key] = timings.get(key, 0.0) + value
+    return timings
 
 
 def _load_cached_seed(path: Path, digest: str) -> dict | None:

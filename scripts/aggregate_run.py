@@ -15,7 +15,7 @@ from pathlib import Path
 from omegaconf import OmegaConf
 
 from ccil_rl.data.demos import load_demonstrations
-from ccil_rl.pipeline import aggregate, format_table, write_json
+from ccil_rl.pipeline import aggregate, format_table, stage_timings, write_json
 from ccil_rl.tasks import get_task
 
 
@@ -40,12 +40,7 @@ def main() -> None:
     if len(hashes - set(args.accept_hashes)) > 1:
         sys.exit(f"error: the seed files come from different configs ({sorted(hashes)}); see --accept-hashes")
     demos = load_demonstrations(args.run_dir / "demos.npz")
-    timings: dict[str, float] = {}
-    for r in per_seed:
-        for key, value in r["timings_s"].items():
-            timings[key] = timings.get(key, 0.0) + value
-    for key in ("dynamics", "labels", "policies", "evaluation"):
-        timings.setdefault(key, 0.0)
+    timings = stage_timings(per_seed)
     timings["total"] = sum(timings.values())
     results = aggregate(cfg, get_task(cfg.task.name), seeds, per_seed, demos, timings)
     results["config_hashes"] = {r["seed"]: r["config_hash"] for r in per_seed}
