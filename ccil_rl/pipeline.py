@@ -47,7 +47,7 @@ from ccil_rl.modules.slack import SlackNetwork
 from ccil_rl.objectives.dynamics import DynamicsLoss
 from ccil_rl.stats import paired_permutation_test, summarize
 from ccil_rl.tasks import TaskSpec, get_task
-from ccil_rl.training import make_offline_trainer
+from ccil_rl.training import STEPS_PER_ITERATION, make_offline_trainer
 from ccil_rl.transforms import StateNoise
 
 RESULTS_VERSION = 1
@@ -253,7 +253,8 @@ def train_policy(
         logger=logger,
         progress_bar=progress,
         evaluation=(lambda: evaluation(policy)) if evaluation is not None else None,
-        evaluation_interval=max(1, math.ceil(steps / 100) // 5) if evaluation is not None else 10,
+        # about five learning-curve probes per training run
+        evaluation_interval=max(1, math.ceil(steps / STEPS_PER_ITERATION) // 5),
         checkpoint_dir=checkpoint_dir,
     )
     trainer.train()

@@ -19,6 +19,9 @@ from torchrl.record.loggers import Logger
 from torchrl.trainers import DefaultOptimizationStepper, Trainer
 
 
+STEPS_PER_ITERATION = 100  # optimiser steps per Trainer iteration (the progress-bar unit)
+
+
 class SampleSource(Protocol):
     def sample(self, batch_size: int | None = None) -> TensorDictBase: ...
 
@@ -86,7 +89,7 @@ def make_offline_trainer(
     batch_size: int,
     lr: float = 1e-3,
     weight_decay: float = 0.0,
-    steps_per_iteration: int = 100,
+    steps_per_iteration: int = STEPS_PER_ITERATION,
     logger: Logger | None = None,
     progress_bar: bool = True,
     post_optim: Callable[[], None] | None = None,
