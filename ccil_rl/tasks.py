@@ -1,80 +1,31 @@
-"""The task registry: every task's env factory, expert, demonstration count, horizon and success metric."""
+"""The task registry: every domain module's tasks under one name space.
+
+A domain module (``ccil_rl.domains.<domain>``) exposes ``TASKS: dict[str, TaskSpec]``; building a spec must
+be cheap, so simulators with slow imports (MuJoCo, MetaWorld) import them inside ``make_env``.
+"""
 from __future__ import annotations
 
-from dataclasses import dataclass
-from functools import partial
-from typing import Callable
+import importlib
 
-import torch
-from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModuleBase
-from torchrl.envs import EnvBase
-
-from ccil_rl.envs import pendulum
 from ccil_rl.errors import ConfigError
-from ccil_rl.experts.pendulum import make_pendulum_expert
+from ccil_rl.task_spec import TaskSpec
+
+_DOMAIN_MODULES = (
+    "ccil_rl.domains.pendulum",
+)
 
 
-@dataclass(frozen=True)
-class TaskSpec:
-    """What the pipeline needs to know about a task.
-
-    Attributes:
-        make_env: ``make_env(num_envs=1, seed=0)`` -> a batched TorchRL env with ``num_envs`` episodes.
-        make_expert: -> the expert policy (``observation`` -> ``action``).
-        num_demos: demonstrations used (appendix Table 3).
-        horizon: episode length.
-        success_fn: ``[B, T]`` rollout -> ``[B]`` bool success per episode (None: no success metric).
-        true_dynamics: exact one-step map ``(obs, action) -> next_obs`` where the project owns the
-            simulator, else None.
-    """
-
-    name: str
-    make_env: Callable[..., EnvBase]
-    make_expert: Callable[[], TensorDictModuleBase]
-    num_demos: int
-    horizon: int
-    obs_dim: int
-    action_dim: int
-    action_low: torch.Tensor
-    action_high: torch.Tensor
-    success_fn: Callable[[TensorDictBase], torch.Tensor] | None
-    true_dynamics: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None
-    description: str = ""
+def _collect() -> dict[str, TaskSpec]:
+    tasks: dict[str, TaskSpec] = {}
+    for module_name in _DOMAIN_MODULES:
+        for name, spec in importlib.import_module(module_name).TASKS.items():
+            if name in tasks:
+                raise RuntimeError(f"task '{name}' is registered by two domains")
+            tasks[name] = spec
+    return tasks
 
 
-def _upright_at_end(rollout: TensorDictBase) -> torch.Tensor:
-    return pendulum.is_upright(rollout.get(("next", "observation"))[..., -1, :])
-
-
-def _pendulum_task(name: str, discontinuous: bool, num_demos: int, description: str) -> TaskSpec:
-    wall = pendulum.DEFAULT_WALL_ANGLE if discontinuous else None
-
-    def make_env(num_envs: int = 1, seed: int = 0) -> EnvBase:
-        return pendulum.make_pendulum_env(num_envs, seed, discontinuous=discontinuous)
-
-    return TaskSpec(
-        name=name,
-        make_env=make_env,
-        make_expert=make_pendulum_expert,
-        num_demos=num_demos,
-        horizon=pendulum.EPISODE_STEPS,
-        obs_dim=3,
-        action_dim=1,
-        action_low=torch.tensor([-pendulum.MAX_TORQUE]),
-        action_high=torch.tensor([pendulum.MAX_TORQUE]),
-        success_fn=_upright_at_end,
-        true_dynamics=partial(pendulum.pendulum_step, wall_angle=wall),
-        description=description,
-    )
-
-
-TASKS: dict[str, TaskSpec] = {
-    "pendulum_cont": _pendulum_task("pendulum_cont", False, 50, "pendulum swing-up (appendix D.1)"),
-    "pendulum_disc": _pendulum_task(
-        "pendulum_disc", True, 500, "pendulum swing-up with a wall at 30° that reverses the velocity"
-    ),
-}
+TASKS: dict[str, TaskSpec] = _collect()
 
 
 def get_task(name: str) -> TaskSpec:
@@ -82,3 +33,6 @@ def get_task(name: str) -> TaskSpec:
     if name not in TASKS:
         raise ConfigError(f"task.name: unknown task '{name}'; known tasks: {', '.join(sorted(TASKS))}")
     return TASKS[name]
+
+
+__all__ = ["TASKS", "TaskSpec", "get_task"]

@@ -1,0 +1,1 @@
+"""Task domains: each module builds the TaskSpecs of one family of tasks."""

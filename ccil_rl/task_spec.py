@@ -1,0 +1,38 @@
+"""What the pipeline needs to know about a task (:class:`TaskSpec`); domains build them, ``tasks`` registers them."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs import EnvBase
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """What the pipeline needs to know about a task.
+
+    Attributes:
+        make_env: ``make_env(num_envs=1, seed=0)`` -> a batched TorchRL env with ``num_envs`` episodes.
+        make_expert: -> the expert policy (``observation`` -> ``action``).
+        num_demos: demonstrations used (appendix Table 3).
+        horizon: episode length.
+        success_fn: ``[B, T]`` rollout -> ``[B]`` bool success per episode (None: no success metric).
+        true_dynamics: exact one-step map ``(obs, action) -> next_obs`` where the project owns the
+            simulator, else None.
+    """
+
+    name: str
+    make_env: Callable[..., EnvBase]
+    make_expert: Callable[[], TensorDictModuleBase]
+    num_demos: int
+    horizon: int
+    obs_dim: int
+    action_dim: int
+    action_low: torch.Tensor
+    action_high: torch.Tensor
+    success_fn: Callable[[TensorDictBase], torch.Tensor] | None
+    true_dynamics: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None
+    description: str = ""
