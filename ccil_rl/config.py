@@ -18,6 +18,7 @@ from ccil_rl.transforms import NOISE_MODES
 
 METHODS = ("bc", "noisebc", "ccil")
 ACTIVATIONS = ("relu", "tanh", "elu")
+DATA_SOURCES = ("expert", "npz", "d4rl_paper")
 
 
 @dataclass
@@ -28,8 +29,9 @@ class TaskConfig:
 
 @dataclass
 class DataConfig:
-    source: str = "expert"  # expert: collect with the task's expert; npz: load data.path
+    source: str = "expert"  # expert: collect with the task's expert; npz: load data.path; d4rl_paper: the paper's data
     path: Optional[str] = None
+    evaluate_expert: bool = True  # False where the task's expert is not the demonstrator (e.g. d4rl_paper)
     seed: int = 0  # seed of the demonstration rollouts
     validation_fraction: float = 0.1  # episodes held out to measure the dynamics model's error
 
@@ -137,7 +139,7 @@ def _check(condition: bool, field_name: str, expected: str, value: Any) -> None:
 def validate_config(cfg: Any) -> None:
     """Range and choice checks that a type schema cannot express; raises :class:`ConfigError`."""
     d, lab, pol, nb, bud = cfg.dynamics, cfg.labels, cfg.policy, cfg.noisebc, cfg.budget
-    _check(cfg.data.source in ("expert", "npz"), "data.source", "'expert' or 'npz'", cfg.data.source)
+    _check(cfg.data.source in DATA_SOURCES, "data.source", f"one of {DATA_SOURCES}", cfg.data.source)
     _check(cfg.data.source != "npz" or bool(cfg.data.path), "data.path", "a file path with data.source=npz", cfg.data.path)
     _check(0 <= cfg.data.validation_fraction < 1, "data.validation_fraction", "a value in [0, 1)", cfg.data.validation_fraction)
     _check(d.continuity in CONTINUITY_OPTIONS, "dynamics.continuity", f"one of {CONTINUITY_OPTIONS}", d.continuity)

@@ -46,6 +46,7 @@ from ccil_rl.modules.policy import make_bc_policy
 from ccil_rl.modules.slack import SlackNetwork
 from ccil_rl.objectives.dynamics import DynamicsLoss
 from ccil_rl.stats import paired_permutation_test, summarize
+from ccil_rl.datasets import paper_data_path
 from ccil_rl.tasks import TaskSpec, get_task
 from ccil_rl.training import STEPS_PER_ITERATION, make_offline_trainer
 from ccil_rl.transforms import StateNoise
@@ -61,11 +62,12 @@ def prepare_demonstrations(cfg: DictConfig, task: TaskSpec) -> TensorDictBase:
     count = cfg.task.demos or task.num_demos
     if cfg.budget.demos is not None:
         count = min(count, cfg.budget.demos)
-    if cfg.data.source == "npz":
-        demos = load_demonstrations(cfg.data.path)
+    if cfg.data.source in ("npz", "d4rl_paper"):
+        path = cfg.data.path if cfg.data.source == "npz" else paper_data_path(task.name)
+        demos = load_demonstrations(path)
         validate_demonstrations(
             demos, obs_dim=task.obs_dim, action_dim=task.action_dim,
-            action_low=task.action_low, action_high=task.action_high, source="data.path",
+            action_low=task.action_low, action_high=task.action_high, source="data.path" if cfg.data.source == "npz" else f"data.source=d4rl_paper ({path})",
         )
         return select_episodes(demos, min(count, int(demos["episode"].unique().numel())))
     env = task.make_env(count, cfg.data.seed)
@@ -286,8 +288,11 @@ def run_seed(
         return get_logger(cfg.logger.backend, logger_name=str(run_dir / "logs"), experiment_name=f"seed{seed}_{name}")
 
     say = (lambda msg: print(f"[{task.name} seed {seed}] {msg}", file=sys.stderr, flush=True)) if cfg.progress else (lambda msg: None)
-    say("evaluating the expert")
-    result: dict[str, Any] = {"seed": seed, "expert": evaluate(task.make_expert()), "methods": {}}
+    expert = None
+    if cfg.data.evaluate_expert:
+        say("evaluating the expert")
+        expert = evaluate(task.make_expert())
+    result: dict[str, Any] = {"seed": seed, "expert": expert, "methods": {}}
     labels = None
     if "ccil" in cfg.methods:
         model = None
@@ -437,8 +442,9 @@ def _load_cached_seed(path: Path, digest: str) -> dict | None:
 
 def aggregate(cfg: DictConfig, task: TaskSpec, seeds: list[int], per_seed: list[dict], demos, timings) -> dict:
     """The ``results.json`` document (schema in DESIGN.md) from per-seed results."""
-    expert_returns = [r["expert"]["return_mean"] for r in per_seed]
-    expert_success = [r["expert"]["success_rate"] for r in per_seed]
+    expert_rows = [r["expert"] for r in per_seed if r["expert"] is not None]
+    expert_returns = [r["return_mean"] for r in expert_rows]
+    expert_success = [r["success_rate"] for r in expert_rows if r["success_rate"] is not None]
     methods = {}
     for method in cfg.methods:
         rows = [r["methods"][method] for r in per_seed]
@@ -484,10 +490,7 @@ def aggregate(cfg: DictConfig, task: TaskSpec, seeds: list[int], per_seed: list[
         "config": OmegaConf.to_container(cfg, resolve=True),
         "environment": environment_info(),
         "demonstrations": {"episodes": int(demos["episode"].unique().numel()), "transitions": int(demos.shape[0])},
-        "expert": {
-            "return_mean": float(sum(expert_returns) / len(expert_returns)),
-            "success_rate": None if expert_success[0] is None else float(sum(expert_success) / len(expert_success)),
-        },
+        "expert": {"return_mean": _mean(expert_returns), "success_rate": _mean(expert_success)},
         "methods": methods,
         "comparisons": comparisons,
         "labels": labels,
@@ -509,7 +512,8 @@ def format_table(results: dict) -> str:
     ]
     exp = results["expert"]
     succ = lambda s: "-" if s is None else f"{100 * s:.1f}%"
-    lines.append(f"{'expert':<10}{exp['return_mean']:>34.2f}{succ(exp['success_rate']):>10}")
+    expert_cell = "not evaluated" if exp["return_mean"] is None else f"{exp['return_mean']:.2f}"
+    lines.append(f"{'expert':<10}{expert_cell:>34}{succ(exp['success_rate']):>10}")
     for name, m in results["methods"].items():
         cell = f"{m['return_mean']:.2f} ± {m['return_std']:.2f}"
         lines.append(f"{name:<10}{cell:>34}{succ(m['success_rate']):>10}")

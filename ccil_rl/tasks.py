@@ -12,6 +12,9 @@ from ccil_rl.task_spec import TaskSpec
 
 _DOMAIN_MODULES = (
     "ccil_rl.domains.pendulum",
+    "ccil_rl.domains.drone",
+    "ccil_rl.domains.mujoco",
+    "ccil_rl.domains.metaworld",
 )
 
 

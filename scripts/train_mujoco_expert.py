@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import shutil
 import sys
@@ -29,6 +30,8 @@ from ccil_rl.envs.mujoco import DIMS, EPISODE_STEPS, GYM_IDS, make_mujoco_env  #
 from ccil_rl.evaluation import evaluate_policy  # noqa: E402
 from ccil_rl.experts.sac import (deterministic_expert, expert_weights_path, make_qvalue,  # noqa: E402
                                  make_sac_actor)
+
+logging.getLogger("torchrl").setLevel(logging.WARNING)
 
 EVAL_SEED = 10_000
 EVAL_EPISODES = 10
@@ -50,6 +53,7 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument("--checkpoint-every", type=int, default=10_000)
     parser.add_argument("--eval-every", type=int, default=20_000)
     parser.add_argument("--checkpoint-dir", type=Path, default=None, help="default: checkpoints/sac_<task>")
+    parser.add_argument("--weights-dir", type=Path, default=None, help="default: ccil_rl/experts/weights")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1)
     return parser.parse_args()
@@ -70,8 +74,7 @@ def save_checkpoint(directory: Path, state: dict, buffer: ReplayBuffer) -> None:
     shutil.rmtree(old, ignore_errors=True)
 
 
-def save_best(task: str, actor_net: torch.nn.Module, info: dict) -> None:
-    path = expert_weights_path(task)
+def save_best(path: Path, actor_net: torch.nn.Module, info: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".pt.tmp")
     torch.save(actor_net.state_dict(), tmp)
@@ -101,7 +104,7 @@ def main() -> None:
 
     frames, updates, best, history = 0, 0, -float("inf"), []
     if (ckpt_dir / "state.pt").exists():
-        state = torch.load(ckpt_dir / "state.pt", weights_only=False)
+        state = torch.load(ckpt_dir / "state.pt", weights_only=True)
         loss.load_state_dict(state["loss"])
         optimizer.load_state_dict(state["optimizer"])
         buffer.loads(ckpt_dir / "buffer")
@@ -148,7 +151,9 @@ def main() -> None:
                   f"{rate:.1f} steps/s this run", flush=True)
             if result["return_mean"] > best:
                 best = result["return_mean"]
-                save_best(args.task, actor.module[0].module, {
+                weights = (args.weights_dir / expert_weights_path(args.task).name if args.weights_dir
+                           else expert_weights_path(args.task))
+                save_best(weights, actor.module[0].module, {
                     "task": args.task, "gym_id": GYM_IDS[args.task], "obs_dim": obs_dim, "action_dim": action_dim,
                     "hidden": args.hidden, "env_steps": frames, "updates": updates,
                     "eval_seed": EVAL_SEED, "eval_episodes": EVAL_EPISODES,
@@ -160,7 +165,7 @@ def main() -> None:
             save_checkpoint(ckpt_dir, {
                 "loss": loss.state_dict(), "optimizer": optimizer.state_dict(), "frames": frames,
                 "updates": updates, "best": best, "history": history, "torch_rng": torch.get_rng_state(),
-                "args": vars(args) | {"checkpoint_dir": str(ckpt_dir)},
+                "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()},
             }, buffer)
     collector.shutdown()
     print(f"stopped at {frames} env steps, best eval return {best:.1f}", flush=True)

@@ -1,0 +1,46 @@
+"""The MuJoCo locomotion tasks (gymnasium v5): Hopper, HalfCheetah, Ant, Walker2d with SAC experts.
+
+Demonstration counts follow appendix Table 3. There is no success metric (the paper reports returns) and no
+true dynamics (the simulator is MuJoCo's). ``data=d4rl_paper`` trains on the paper's own D4RL data instead
+of demonstrations from our experts (Hopper and Walker2d).
+"""
+from __future__ import annotations
+
+from functools import partial
+
+import torch
+from torchrl.envs import EnvBase
+
+from ccil_rl.envs.mujoco import DIMS, EPISODE_STEPS, GYM_IDS, make_mujoco_env
+from ccil_rl.experts.sac import load_sac_expert
+from ccil_rl.task_spec import TaskSpec
+
+NUM_DEMOS = {"hopper": 25, "halfcheetah": 50, "ant": 10, "walker2d": 20}
+
+
+def _env_factory(task: str):
+    def make_env(num_envs: int = 1, seed: int = 0) -> EnvBase:
+        return make_mujoco_env(task, num_envs, seed)
+
+    return make_env
+
+
+def _mujoco_task(task: str) -> TaskSpec:
+    obs_dim, action_dim = DIMS[task]
+    return TaskSpec(
+        name=task,
+        make_env=_env_factory(task),
+        make_expert=partial(load_sac_expert, task),
+        num_demos=NUM_DEMOS[task],
+        horizon=EPISODE_STEPS,
+        obs_dim=obs_dim,
+        action_dim=action_dim,
+        action_low=-torch.ones(action_dim),
+        action_high=torch.ones(action_dim),
+        success_fn=None,
+        true_dynamics=None,
+        description=f"{GYM_IDS[task]} locomotion, SAC expert",
+    )
+
+
+TASKS: dict[str, TaskSpec] = {task: _mujoco_task(task) for task in GYM_IDS}

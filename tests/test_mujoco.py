@@ -1,0 +1,126 @@
+"""MuJoCo domain: batched v5 envs, the SAC expert's weights, the paper's D4RL data, resumable SAC training."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+from torchrl.envs.utils import check_env_specs
+
+from ccil_rl.data.demos import load_demonstrations, validate_demonstrations
+from ccil_rl.datasets import PAPER_DATA, paper_data_path
+from ccil_rl.envs.mujoco import make_mujoco_env
+from ccil_rl.errors import ConfigError, DataError
+from ccil_rl.experts import sac
+from ccil_rl.pipeline import prepare_demonstrations
+from ccil_rl.tasks import get_task
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_env_is_batched_float32_and_passes_spec_check():
+    env = make_mujoco_env("hopper", num_envs=3, seed=0)
+    assert env.batch_size == torch.Size([3])
+    check_env_specs(env)
+    rollout = env.rollout(5, break_when_any_done=False)
+    assert rollout["observation"].dtype == torch.float32
+    assert set(rollout.keys()) == {"observation", "action", "done", "terminated", "truncated", "next"}
+
+
+def test_seeded_envs_reproduce_and_rows_differ():
+    first = make_mujoco_env("walker2d", num_envs=2, seed=7).reset()["observation"]
+    again = make_mujoco_env("walker2d", num_envs=2, seed=7).reset()["observation"]
+    other = make_mujoco_env("walker2d", num_envs=2, seed=8).reset()["observation"]
+    assert torch.equal(first, again)
+    assert not torch.equal(first[0], first[1])
+    assert not torch.equal(first, other)
+
+
+def test_terminal_observation_is_kept_at_autoreset():
+    env = make_mujoco_env("hopper", num_envs=2, seed=0)
+    rollout = env.rollout(200, break_when_any_done=False)
+    row, step = torch.nonzero(rollout["next", "done"].squeeze(-1))[0].tolist()
+    assert rollout["next", "terminated"][row, step]
+    terminal, restarted = rollout["next", "observation"][row, step], rollout["observation"][row, step + 1]
+    assert not torch.allclose(terminal, restarted)
+    assert restarted[0] > 1.2  # a fresh hopper stands at ~1.25 m
+
+
+def test_unknown_task_and_bad_batch_are_one_line_errors():
+    with pytest.raises(ConfigError, match="unknown"):
+        make_mujoco_env("humanoid")
+    with pytest.raises(ConfigError, match="num_envs"):
+        make_mujoco_env("hopper", num_envs=0)
+
+
+@pytest.mark.parametrize("name,obs_dim,action_dim,demos", [
+    ("hopper", 11, 3, 25), ("halfcheetah", 17, 6, 50), ("ant", 105, 8, 10), ("walker2d", 17, 6, 20)])
+def test_task_specs(name, obs_dim, action_dim, demos):
+    task = get_task(name)
+    assert (task.obs_dim, task.action_dim, task.num_demos, task.horizon) == (obs_dim, action_dim, demos, 1000)
+    assert task.true_dynamics is None and task.success_fn is None
+
+
+def test_missing_expert_weights_say_how_to_train(tmp_path, monkeypatch):
+    monkeypatch.setattr(sac, "WEIGHTS_DIR", tmp_path)
+    with pytest.raises(DataError, match="train_mujoco_expert.py --task ant"):
+        sac.load_sac_expert("ant")
+
+
+def test_expert_weights_round_trip(tmp_path, monkeypatch):
+    monkeypatch.setattr(sac, "WEIGHTS_DIR", tmp_path)
+    net = sac.make_actor_net(11, 3, [32, 32])
+    torch.save(net.state_dict(), sac.expert_weights_path("hopper"))
+    sac.expert_weights_path("hopper").with_suffix(".json").write_text(
+        json.dumps({"obs_dim": 11, "action_dim": 3, "hidden": [32, 32]}))
+    expert = sac.load_sac_expert("hopper")
+    obs = torch.randn(5, 11)
+    action = expert(observation=obs)
+    assert torch.allclose(action, torch.tanh(net(obs)[0]))
+    assert action.abs().max() < 1
+
+
+@pytest.mark.parametrize("task,episodes,transitions", [("hopper", 25, 24155 - 25), ("walker2d", 20, 20000 - 20)])
+def test_paper_data_loads_and_validates(task, episodes, transitions):
+    demos = load_demonstrations(paper_data_path(task))
+    spec = get_task(task)
+    validate_demonstrations(demos, obs_dim=spec.obs_dim, action_dim=spec.action_dim,
+                            action_low=spec.action_low, action_high=spec.action_high)
+    assert demos["episode"].unique().numel() == episodes
+    assert demos.shape[0] == transitions
+    assert (ROOT / "ccil_rl" / "datasets" / "d4rl" / "README.md").read_text().count("CC BY 4.0") >= 1
+
+
+def test_paper_data_source_in_pipeline():
+    cfg = OmegaConf.create({"task": {"name": "hopper", "demos": 3}, "budget": {"demos": None},
+                            "data": {"source": "d4rl_paper", "path": None}})
+    demos = prepare_demonstrations(cfg, get_task("hopper"))
+    assert demos["episode"].unique().numel() == 3
+
+
+def test_paper_data_only_for_hopper_and_walker():
+    assert set(PAPER_DATA) == {"hopper", "walker2d"}
+    with pytest.raises(ConfigError, match="hopper, walker2d"):
+        paper_data_path("ant")
+
+
+def test_sac_training_resumes_from_its_checkpoint(tmp_path):
+    common = [sys.executable, str(ROOT / "scripts" / "train_mujoco_expert.py"), "--task", "hopper",
+              "--total-steps", "600", "--random-steps", "200", "--frames-per-batch", "200", "--hidden", "32", "32",
+              "--buffer-size", "1000", "--batch-size", "32", "--eval-every", "400", "--checkpoint-every", "200",
+              "--checkpoint-dir", str(tmp_path / "ckpt"), "--weights-dir", str(tmp_path / "weights")]
+    first = subprocess.run(common + ["--stop-after", "400"], capture_output=True, text=True, check=True)
+    assert "stopped at 400 env steps" in first.stdout
+    state = torch.load(tmp_path / "ckpt" / "state.pt", weights_only=True)
+    assert state["frames"] == 400 and state["updates"] == 400  # updates start once the random steps are in
+    second = subprocess.run(common, capture_output=True, text=True, check=True)
+    assert "resumed at 400 env steps (400 transitions)" in second.stdout
+    assert "stopped at 600 env steps" in second.stdout
+    info = json.loads((tmp_path / "weights" / "hopper_sac.json").read_text())
+    assert info["env_steps"] == 400 and info["hidden"] == [32, 32]
+    third = subprocess.run(common, capture_output=True, text=True, check=True)
+    assert "already trained for 600 steps" in third.stdout
