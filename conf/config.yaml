@@ -1,4 +1,4 @@
-# python -m ccil_rl [task=...] [data=expert|npz data.path=FILE] [method=...] [budget=smoke|default|paper] [dynamics=...] [labels=...] [policy=...]
+# python -m ccil_rl [--multirun] [task=...] [data=expert|npz data.path=FILE] [method=...] [budget=smoke|default|paper] [dynamics=...] [labels=...] [policy=...]
 defaults:
   - ccil_schema
   - data: expert
@@ -8,6 +8,7 @@ defaults:
   - method: all
   - task: pendulum_cont
   - budget: default
+  - override hydra/launcher: parallel  # --multirun jobs in parallel processes; see conf/hydra/launcher for clusters
   - _self_
 
 hydra:
@@ -15,6 +16,6 @@ hydra:
     dir: outputs/${task.name}/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
     dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${hydra.job.override_dirname}
+    subdir: ${hydra.job.num}_${hydra.job.override_dirname}
   job:
     chdir: false
