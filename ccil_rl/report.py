@@ -1,0 +1,335 @@
+"""Tables and plots from the committed raw results: ``python -m ccil_rl.report [results/]``.
+
+Reads every ``results/<name>.json`` (written by ``python -m ccil_rl``), the random-policy references in
+``results/references/`` and the benchmark outputs in ``results/benchmarks/``; writes ``results/README.md``
+(the full report), ``results/returns.png`` (per-task means with 95% bootstrap CIs) and
+``results/normalized.png`` (normalised scores across tasks), and refreshes the project README's results and
+performance sections between their markers. The output depends on the JSON alone: running it twice changes
+nothing.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+METHODS = ("bc", "noisebc", "ccil")
+NAMES = {"expert": "Expert", "bc": "BC", "noisebc": "NoiseBC", "ccil": "CCIL"}
+PNG_METADATA = {"Software": None}  # no version string: identical inputs give identical files
+
+# The authors' published numbers (project page, 10 seeds; ``ccil-method`` §8): return mean, std across seeds.
+# They used D4RL expert-v2 data with gym MuJoCo v3 and MetaWorld v2 envs.
+PUBLISHED = {
+    "hopper": {"expert": 3234.30, "bc": (1983.98, 672.66), "noisebc": (1563.56, 1012.02), "ccil": (2631.25, 303.86)},
+    "walker2d": {"expert": 4592.30, "bc": (1922.55, 1410.09), "noisebc": (2893.21, 1076.89), "ccil": (3538.48, 573.23)},
+    "ant": {"expert": 3879.70, "bc": (2965.20, 202.71), "noisebc": (3776.65, 442.13), "ccil": (3338.35, 474.17)},
+    "halfcheetah": {"expert": 12135.00, "bc": (8309.31, 795.30), "noisebc": (8468.98, 738.83), "ccil": (8757.38, 379.12)},
+    "metaworld_coffee_pull": {"expert": 4409.95, "bc": (3552.59, 233.41), "noisebc": (3072.86, 785.91), "ccil": (4168.46, 192.98)},
+    "metaworld_button_press_topdown": {"expert": 3895.82, "bc": (3693.02, 104.99), "noisebc": (3663.44, 63.10), "ccil": (3775.22, 91.24)},
+    "metaworld_coffee_push": {"expert": 4488.29, "bc": (1288.19, 746.37), "noisebc": (2551.11, 857.79), "ccil": (2484.19, 976.03)},
+    "metaworld_drawer_close": {"expert": 4329.34, "bc": (3247.06, 468.73), "noisebc": (4226.71, 18.90), "ccil": (4145.45, 76.23)},
+}
+PUBLISHED_SUCCESS = {"f1tenth": {"expert": 1.0, "bc": 0.319, "noisebc": 0.393, "ccil": 0.564}}
+
+
+def load_results(directory: Path) -> dict[str, dict]:
+    """``{file stem: results}`` for the top-level ``*.json`` of ``directory``."""
+    return {p.stem: json.loads(p.read_text()) for p in sorted(directory.glob("*.json"))}
+
+
+def load_reference(directory: Path, name: str) -> dict | None:
+    path = directory / "references" / f"{name}.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def expert_score(result: dict) -> tuple[float | None, str]:
+    """The expert return used for normalisation and where it comes from."""
+    if result["expert"]["return_mean"] is not None:
+        return result["expert"]["return_mean"], "measured"
+    published = PUBLISHED.get(result["task"], {}).get("expert")
+    return (published, "published D4RL expert") if published is not None else (None, "none")
+
+
+def normalised(value: float, random: float | None, expert: float | None) -> float | None:
+    if random is None or expert is None or expert == random:
+        return None
+    return (value - random) / (expert - random)
+
+
+def _pct(x) -> str:
+    return "–" if x is None else f"{100 * x:.0f}%"
+
+
+def _data_label(result: dict) -> str:
+    source = result["config"]["data"]["source"]
+    return {"expert": "our expert", "d4rl_paper": "paper's D4RL", "npz": "file"}.get(source, source)
+
+
+def _method_cell(m: dict) -> str:
+    lo, hi = m["return_summary"]["ci95"]
+    success = "" if m["success_rate"] is None else f", {_pct(m['success_rate'])}"
+    return f"{m['return_mean']:.0f} ± {m['return_std']:.0f} [{lo:.0f}, {hi:.0f}]{success}"
+
+
+def _comparison_cell(c: dict | None) -> str:
+    return "–" if c is None else f"{c['mean_difference']:+.0f} ({c['wins']}/{c['seeds']}, p = {c['p_value']:.2f})"
+
+
+def _published_cell(task: str) -> str:
+    if task in PUBLISHED:
+        p = PUBLISHED[task]
+        return " / ".join(f"{p[m][0]:.0f}" for m in METHODS)
+    if task in PUBLISHED_SUCCESS:
+        return " / ".join(_pct(PUBLISHED_SUCCESS[task][m]) for m in METHODS) + " success"
+    return "–"
+
+
+def main_table(results: dict[str, dict], directory: Path) -> str:
+    lines = [
+        "| task | data | budget | seeds × episodes | Expert | BC | NoiseBC | CCIL | CCIL − BC | CCIL − NoiseBC "
+        "| normalised BC / NoiseBC / CCIL | paper BC / NoiseBC / CCIL |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in results.items():
+        m = r["methods"]
+        episodes = m[next(iter(m))]["per_seed"][0]["episodes"]
+        expert, source = expert_score(r)
+        reference = load_reference(directory, name)
+        random = reference["return_mean"] if reference else None
+        expert_cell = "–" if r["expert"]["return_mean"] is None else (
+            f"{r['expert']['return_mean']:.0f}" + ("" if r["expert"]["success_rate"] is None else f", {_pct(r['expert']['success_rate'])}"))
+        scores = [normalised(m[k]["return_mean"], random, expert) if k in m else None for k in METHODS]
+        score_cell = " / ".join("–" if s is None else f"{s:.2f}" for s in scores)
+        if source == "published D4RL expert" and any(s is not None for s in scores):
+            score_cell += " (vs published expert)"
+        cells = [_method_cell(m[k]) if k in m else "–" for k in METHODS]
+        lines.append(
+            f"| {r['task']} | {_data_label(r)} | {r['budget']} | {len(r['seeds'])} × {episodes} | {expert_cell} | "
+            + " | ".join(cells)
+            + f" | {_comparison_cell(r['comparisons'].get('ccil_vs_bc'))} | {_comparison_cell(r['comparisons'].get('ccil_vs_noisebc'))}"
+            + f" | {score_cell} | {_published_cell(r['task'])} |"
+        )
+    return "\n".join(lines)
+
+
+TABLE_LEGEND = (
+    "Return: mean ± std over seeds of each seed's mean over its evaluation episodes, [95% bootstrap CI of the mean], "
+    "success rate where the task has one. CCIL − X: mean per-seed difference (seeds where CCIL is higher, paired "
+    "sign-flip permutation test over seeds, two-sided). Normalised: (score − random) / (expert − random), with the "
+    "random policy measured on the same evaluation seeds (`python -m ccil_rl.references`)."
+)
+
+
+def verdicts(results: dict[str, dict]) -> list[str]:
+    lines = []
+    for r in results.values():
+        comp = r["comparisons"].get("ccil_vs_bc")
+        if comp:
+            verdict = "higher" if comp["mean_difference"] > 0 else "lower"
+            significance = "significant at 5%" if comp["p_value"] < 0.05 else "not significant at 5%"
+            lines.append(f"- {r['task']} ({_data_label(r)}): CCIL's mean return is {verdict} than BC's by "
+                         f"{abs(comp['mean_difference']):.0f} ({comp['wins']}/{comp['seeds']} seeds, "
+                         f"p = {comp['p_value']:.3f}, {significance}).")
+    return lines
+
+
+def per_seed_lines(results: dict[str, dict]) -> list[str]:
+    lines = []
+    for r in results.values():
+        lines.append(f"- **{r['task']}** ({_data_label(r)}), seeds {r['seeds']}:")
+        for method in METHODS:
+            if method in r["methods"]:
+                values = ", ".join(f"{p['return_mean']:.0f}" for p in r["methods"][method]["per_seed"])
+                lines.append(f"  - {NAMES[method]}: {values}")
+    return lines
+
+
+def label_table(results: dict[str, dict]) -> list[str]:
+    lines = ["| task | data | labels accepted / generated | mean distance to expert state | oracle label error (mean, p90) "
+             "| model validation error ε | local ‖∂f̂/∂s‖ |", "|---|---|---|---|---|---|---|"]
+    for r in results.values():
+        lab = r["labels"]
+        per = lab.get("per_seed", [])
+        dist = sum(p["distance_mean"] or 0 for p in per) / max(1, len(per))
+        p90 = [p["oracle_label_error_quantiles"]["p90"] for p in per if p.get("oracle_label_error_quantiles")]
+        dyn = r.get("dynamics", [])
+        eps = sum(d["validation_error_mean"] for d in dyn) / len(dyn) if dyn else None
+        loc = sum(d["local_lipschitz_mean"] for d in dyn) / len(dyn) if dyn else None
+        oracle = lab.get("oracle_label_error_mean")
+        oracle_cell = f"{oracle:.2e}, {sum(p90) / len(p90):.2e}" if oracle is not None and p90 else "–"
+        lines.append(f"| {r['task']} | {_data_label(r)} | {lab['accepted']} / {lab['generated']} | {dist:.2e} | {oracle_cell} | "
+                     f"{'–' if eps is None else f'{eps:.2e}'} | {'–' if loc is None else f'{loc:.3f}'} |")
+    return lines
+
+
+def diagnostics_table(directory: Path) -> list[str]:
+    files = sorted((directory / "diagnostics").glob("*.json"))
+    if not files:
+        return []
+    lines = ["Label coverage against BC's drift (`scripts/diagnose_labels.py`, development seed, `budget=default`; "
+             "distances in units of the expert data's per-dimension std; median / 90th percentile):", "",
+             "| task | demos | BC rollouts: distance to the nearest expert state | labels, task default | "
+             "DisturbedAction δ=0.1 | δ=1 | BackTrack (Newton) |", "|---|---|---|---|---|---|---|"]
+    for path in files:
+        d = json.loads(path.read_text())
+        drift = d["bc_rollouts"]["drift_std_units"]
+
+        def quantiles(name: str) -> str:
+            q = d["labels"].get(name, {}).get("distance_std_units")
+            return f"{q['p50']:.1e} / {q['p90']:.1e}" if q else "–"
+
+        lines.append(f"| {d['task']} | {d.get('demonstrations', '?')} | {drift['p50']:.1e} / {drift['p90']:.1e} | "
+                     f"{quantiles('task default')} | {quantiles('disturbed_action δ=0.1')} | "
+                     f"{quantiles('disturbed_action δ=1')} | {quantiles('backtrack newton')} |")
+    return lines
+
+
+def provenance(results: dict[str, dict]) -> list[str]:
+    lines = ["| results file | machine | torch / torchrl | threads | evaluation seeds (env seed = offset + seed) |",
+             "|---|---|---|---|---|"]
+    for name, r in results.items():
+        env = r["environment"]
+        offset = r["config"]["eval"]["seed_offset"]
+        lines.append(f"| `results/{name}.json` | {env.get('cpu', '?')} | {env.get('torch', '?')} / {env.get('torchrl', '?')} | "
+                     f"{env.get('threads', '?')} | {r['seeds']} (offset {offset}) |")
+    return lines
+
+
+def plot_returns(results: dict[str, dict], path: Path) -> None:
+    """Per task: each method's mean with its 95% bootstrap CI and the per-seed means, expert as a line."""
+    fig, axes = plt.subplots(1, len(results), figsize=(3.8 * len(results), 3.4), squeeze=False)
+    for ax, r in zip(axes[0], results.values()):
+        methods = [m for m in METHODS if m in r["methods"]]
+        for i, method in enumerate(methods):
+            m = r["methods"][method]
+            lo, hi = m["return_summary"]["ci95"]
+            ax.bar(i, m["return_mean"], color=f"C{i}", alpha=0.7)
+            ax.errorbar(i, m["return_mean"], yerr=[[m["return_mean"] - lo], [hi - m["return_mean"]]], color="k", capsize=4)
+            values = [p["return_mean"] for p in m["per_seed"]]
+            ax.scatter([i + 0.25] * len(values), values, color="k", s=8, alpha=0.5)
+        if r["expert"]["return_mean"] is not None:
+            ax.axhline(r["expert"]["return_mean"], color="gray", linestyle="--", label="expert")
+            ax.legend(loc="best", fontsize=8)
+        ax.set_xticks(range(len(methods)), [NAMES[m] for m in methods])
+        ax.set_title(f"{r['task']} ({_data_label(r)})", fontsize=10)
+        ax.set_ylabel("return per episode")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100, metadata=PNG_METADATA)
+    plt.close(fig)
+
+
+def plot_normalised(results: dict[str, dict], directory: Path, path: Path) -> bool:
+    """Normalised score of each method per task (only tasks with a random reference and an expert score)."""
+    rows = []
+    for name, r in results.items():
+        reference = load_reference(directory, name)
+        expert, _ = expert_score(r)
+        if reference is None or expert is None:
+            continue
+        rows.append((f"{r['task']}\n({_data_label(r)})",
+                     [normalised(r["methods"][m]["return_mean"], reference["return_mean"], expert) if m in r["methods"] else None
+                      for m in METHODS]))
+    if not rows:
+        return False
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.6 * len(rows) + 1.5), 3.4))
+    width = 0.8 / len(METHODS)
+    for j, method in enumerate(METHODS):
+        xs = [i + (j - 1) * width for i, (_, scores) in enumerate(rows) if scores[j] is not None]
+        ys = [scores[j] for _, scores in rows if scores[j] is not None]
+        ax.bar(xs, ys, width=width, label=NAMES[method], color=f"C{j}", alpha=0.8)
+    ax.axhline(1.0, color="gray", linestyle="--", linewidth=1)
+    ax.axhline(0.0, color="black", linewidth=0.8)
+    ax.set_xticks(range(len(rows)), [label for label, _ in rows], fontsize=8)
+    ax.set_ylabel("(score − random) / (expert − random)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100, metadata=PNG_METADATA)
+    plt.close(fig)
+    return True
+
+
+def performance_markdown(directory: Path) -> str | None:
+    """A table of the committed benchmark outputs (``results/benchmarks/<name>.json``)."""
+    files = sorted(directory.glob("*.json"))
+    if not files:
+        return None
+    lines = ["| benchmark | case | ours | reference | ratio |", "|---|---|---|---|---|"]
+    machines = set()
+    for path in files:
+        bench = json.loads(path.read_text())
+        m = bench["machine"]
+        machines.add(f"{m['cpu']}, {m['cores']} cores, {m['threads']} torch thread(s), torch {m['torch']}")
+        for c in bench["cases"]:
+            better = "higher is better" if c.get("higher_is_better") else "lower is better"
+            lines.append(f"| {bench['benchmark']} | {c['name']} | {c['ours']:.4g} {c['unit']} | {c['reference']:.4g} {c['unit']} | "
+                         f"{c['ratio']:.3g}× ({better}) |")
+    lines += ["", "Machine: " + "; ".join(sorted(machines)) + ". Reproduce with `python benchmarks/<name>.py > results/benchmarks/<name>.json`."]
+    return "\n".join(lines)
+
+
+def full_report(results: dict[str, dict], directory: Path, has_normalised: bool) -> str:
+    lines = ["# Results", "", "Generated by `python -m ccil_rl.report` from the JSON files in this folder; "
+             "do not edit by hand.", "", TABLE_LEGEND, "", main_table(results, directory), "", *verdicts(results), "",
+             "![per-task returns](returns.png)", ""]
+    if has_normalised:
+        lines += ["![normalised scores](normalized.png)", ""]
+    lines += ["## Per-seed mean returns", "", *per_seed_lines(results), "",
+              "## Labels and dynamics (means over seeds)", "", *label_table(results), ""]
+    diagnostics = diagnostics_table(directory)
+    if diagnostics:
+        lines += ["## Label coverage", "", *diagnostics, ""]
+    lines += ["## Provenance", "", "Each results file holds its resolved config, budget, seeds, package versions "
+              "and machine.", "", *provenance(results), ""]
+    return "\n".join(lines)
+
+
+def readme_section(results: dict[str, dict], directory: Path, has_normalised: bool) -> str:
+    lines = [TABLE_LEGEND, "", main_table(results, directory), "", *verdicts(results), "",
+             "Full report with per-seed values, label diagnostics and provenance: [results/README.md](results/README.md).",
+             "", "![per-task returns](results/returns.png)"]
+    if has_normalised:
+        lines += ["", "![normalised scores](results/normalized.png)"]
+    return "\n".join(lines)
+
+
+def update_readme(readme: Path, marker: str, section: str) -> None:
+    text = readme.read_text()
+    pattern = rf"(<!-- {marker}:begin -->\n).*?(\n<!-- {marker}:end -->)"
+    new, count = re.subn(pattern, lambda m: m.group(1) + section + m.group(2), text, flags=re.S)
+    if count != 1:
+        raise SystemExit(f"error: {readme}: the {marker} markers were not found")
+    readme.write_text(new)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("results", type=Path, nargs="?", default=ROOT / "results", help="folder of <name>.json files")
+    parser.add_argument("--readme", type=Path, default=ROOT / "README.md",
+                        help="file with the results/performance markers ('none' to skip)")
+    args = parser.parse_args(argv)
+    results = load_results(args.results)
+    if not results:
+        print(f"error: no results files in {args.results}", file=sys.stderr)
+        return 2
+    plot_returns(results, args.results / "returns.png")
+    has_normalised = plot_normalised(results, args.results, args.results / "normalized.png")
+    (args.results / "README.md").write_text(full_report(results, args.results, has_normalised))
+    if str(args.readme) != "none":
+        update_readme(args.readme, "results", readme_section(results, args.results, has_normalised))
+        performance = performance_markdown(args.results / "benchmarks")
+        if performance is not None:
+            update_readme(args.readme, "performance", performance)
+    print(f"reported {len(results)} results file(s) -> {args.results / 'README.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,79 @@
+"""The report: regenerated from committed JSON alone, deterministic, and it refreshes the README's sections."""
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from ccil_rl import report
+from ccil_rl.references import UniformActions
+
+from conftest import REPO_ROOT
+
+
+@pytest.fixture()
+def workspace(tmp_path) -> tuple[Path, Path]:
+    results = tmp_path / "results"
+    shutil.copytree(REPO_ROOT / "results", results)
+    readme = tmp_path / "README.md"
+    shutil.copy(REPO_ROOT / "README.md", readme)
+    return results, readme
+
+
+def digest(folder: Path, readme: Path) -> dict[str, str]:
+    files = [p for p in folder.rglob("*") if p.is_file()] + [readme]
+    return {str(p): hashlib.sha256(p.read_bytes()).hexdigest() for p in files}
+
+
+def test_report_is_reproducible_from_the_committed_json(workspace):
+    results, readme = workspace
+    assert report.main([str(results), "--readme", str(readme)]) == 0
+    first = digest(results, readme)
+    assert report.main([str(results), "--readme", str(readme)]) == 0
+    assert digest(results, readme) == first
+
+
+def test_committed_report_is_up_to_date(workspace):
+    """The committed results/README.md and README sections are what the committed JSON produce."""
+    results, readme = workspace
+    report.main([str(results), "--readme", str(readme)])
+    assert (results / "README.md").read_text() == (REPO_ROOT / "results" / "README.md").read_text()
+    assert readme.read_text() == (REPO_ROOT / "README.md").read_text()
+
+
+def test_table_has_one_row_per_results_file_with_ci_and_normalised_score(workspace):
+    results, _ = workspace
+    loaded = report.load_results(results)
+    table = report.main_table(loaded, results).splitlines()
+    assert len(table) == 2 + len(loaded)
+    for name, row in zip(loaded, table[2:]):
+        r = loaded[name]
+        lo, hi = r["methods"]["ccil"]["return_summary"]["ci95"]
+        assert f"[{lo:.0f}, {hi:.0f}]" in row
+        reference = json.loads((results / "references" / f"{name}.json").read_text())
+        score = report.normalised(r["methods"]["ccil"]["return_mean"], reference["return_mean"], r["expert"]["return_mean"])
+        assert f"/ {score:.2f} |" in row
+
+
+def test_normalised_score_anchors():
+    assert report.normalised(-100.0, -100.0, 50.0) == 0.0
+    assert report.normalised(50.0, -100.0, 50.0) == 1.0
+    assert report.normalised(1.0, None, 50.0) is None
+
+
+def test_empty_folder_is_a_one_line_error(tmp_path, capsys):
+    assert report.main([str(tmp_path), "--readme", "none"]) == 2
+    assert capsys.readouterr().err.startswith("error: no results files")
+
+
+def test_random_reference_policy_stays_in_the_box_and_is_seeded():
+    import torch
+
+    low, high = torch.tensor([-1.0, 0.0]), torch.tensor([1.0, 3.0])
+    a = UniformActions(low, high, seed=3)(torch.zeros(1000, 5))
+    b = UniformActions(low, high, seed=3)(torch.zeros(1000, 5))
+    assert torch.equal(a, b) and a.shape == (1000, 2)
+    assert (a >= low).all() and (a <= high).all() and a[:, 1].max() > 2.5
