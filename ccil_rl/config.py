@@ -37,6 +37,16 @@ class DataConfig:
 
 
 @dataclass
+class DynamicsSelectionConfig:
+    mode: str = "fixed"  # fixed: the configured model; bound: the candidate with the smallest error bound (D.3)
+    lipschitz: list[float] = field(default_factory=lambda: [2.0, 3.0, 5.0, 10.0])  # L̄ grid
+    penalty_weight: list[float] = field(default_factory=lambda: [0.3, 0.5])  # λ grid
+    sampling_sigma: list[float] = field(default_factory=lambda: [1e-4, 3e-4, 5e-4])  # σ grid
+    include_unconstrained: bool = True
+    max_steps: Optional[int] = None  # optimiser steps per candidate (on top of the budget's cap)
+
+
+@dataclass
 class DynamicsConfig:
     continuity: str = "none"
     hidden: list[int] = field(default_factory=lambda: [512, 512])
@@ -54,6 +64,7 @@ class DynamicsConfig:
     batch_size: int = 512
     lr: float = 1e-3
     weight_decay: float = 1e-5
+    selection: DynamicsSelectionConfig = field(default_factory=DynamicsSelectionConfig)
 
 
 @dataclass
@@ -167,6 +178,11 @@ def validate_config(cfg: Any) -> None:
         ("budget.eval_episodes", bud.eval_episodes),
     ):
         _check(value >= 1, name, "an integer of at least 1", value)
+    sel = d.selection
+    _check(sel.mode in ("fixed", "bound"), "dynamics.selection.mode", "'fixed' or 'bound'", sel.mode)
+    _check(sel.mode == "fixed" or bool(sel.include_unconstrained or (sel.lipschitz and sel.penalty_weight and sel.sampling_sigma)),
+           "dynamics.selection", "at least one candidate", dict(sel))
+    _check(sel.max_steps is None or sel.max_steps >= 1, "dynamics.selection.max_steps", "a positive integer or null", sel.max_steps)
     _check(lab.mode in MODES, "labels.mode", f"one of {MODES}", lab.mode)
     _check(lab.solver in SOLVERS, "labels.solver", f"one of {SOLVERS}", lab.solver)
     _check(lab.dynamics in ("learned", "true"), "labels.dynamics", "'learned' or 'true'", lab.dynamics)

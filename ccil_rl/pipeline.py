@@ -44,6 +44,7 @@ from ccil_rl.modules.dynamics import ResidualDynamics, make_dynamics_module
 from ccil_rl.modules.lipschitz import SpectralProjection
 from ccil_rl.modules.policy import make_bc_policy
 from ccil_rl.modules.slack import SlackNetwork
+from ccil_rl.selection import select_dynamics
 from ccil_rl.objectives.dynamics import DynamicsLoss
 from ccil_rl.stats import paired_permutation_test, summarize
 from ccil_rl.datasets import paper_data_path
@@ -300,11 +301,23 @@ def run_seed(
             say(f"training the dynamics model ({cfg.dynamics.continuity})")
             t = time.perf_counter()
             train, validation = split_episodes(demos, cfg.data.validation_fraction, seed)
-            model, result["dynamics"] = train_dynamics(
-                train, validation, cfg.dynamics, seed=seed, max_steps=cfg.budget.max_dynamics_steps,
-                logger=logger_for("dynamics"), progress=cfg.progress,
-                checkpoint_dir=run_dir / "checkpoints" / f"seed{seed}_dynamics",
-            )
+            if cfg.dynamics.selection.mode == "bound":
+                def fit(candidate: DictConfig, index: int) -> tuple[ResidualDynamics, dict]:
+                    caps = [c for c in (cfg.budget.max_dynamics_steps, cfg.dynamics.selection.max_steps) if c]
+                    return train_dynamics(
+                        train, validation, candidate, seed=seed, max_steps=min(caps) if caps else None,
+                        logger=None, progress=cfg.progress,
+                        checkpoint_dir=run_dir / "checkpoints" / f"seed{seed}_dynamics_candidate{index}",
+                    )
+
+                model, result["dynamics"], result["dynamics_selection"] = select_dynamics(
+                    train, validation, cfg.dynamics, cfg.labels.mode, fit, say)
+            else:
+                model, result["dynamics"] = train_dynamics(
+                    train, validation, cfg.dynamics, seed=seed, max_steps=cfg.budget.max_dynamics_steps,
+                    logger=logger_for("dynamics"), progress=cfg.progress,
+                    checkpoint_dir=run_dir / "checkpoints" / f"seed{seed}_dynamics",
+                )
             torch.save(model.state_dict(), run_dir / f"seed{seed}_dynamics.pt")
             timings["dynamics"] += time.perf_counter() - t
         say(f"generating {cfg.labels.mode} labels ({cfg.labels.solver})")
@@ -495,6 +508,7 @@ def aggregate(cfg: DictConfig, task: TaskSpec, seeds: list[int], per_seed: list[
         "comparisons": comparisons,
         "labels": labels,
         "dynamics": [r["dynamics"] for r in per_seed if "dynamics" in r],
+        "dynamics_selection": [{"seed": r["seed"], **r["dynamics_selection"]} for r in per_seed if "dynamics_selection" in r],
         "timings_s": timings,
     }
 
