@@ -18,7 +18,7 @@ from ccil_rl.transforms import NOISE_MODES
 
 METHODS = ("bc", "noisebc", "ccil")
 ACTIVATIONS = ("relu", "tanh", "elu")
-DATA_SOURCES = ("expert", "npz", "d4rl_paper")
+DATA_SOURCES = ("expert", "npz", "d4rl_paper", "release_pickle", "minari", "d4rl")
 
 
 @dataclass
@@ -31,6 +31,8 @@ class TaskConfig:
 class DataConfig:
     source: str = "expert"  # expert: collect with the task's expert; npz: load data.path; d4rl_paper: the paper's data
     path: Optional[str] = None
+    dataset_id: Optional[str] = None  # minari / d4rl: the dataset's name (e.g. mujoco/hopper/expert-v0, hopper-expert-v2)
+    root: Optional[str] = None  # d4rl: TorchRL's dataset cache folder (default ~/.cache/torchrl/d4rl)
     evaluate_expert: bool = True  # False where the task's expert is not the demonstrator (e.g. d4rl_paper)
     seed: int = 0  # seed of the demonstration rollouts
     validation_fraction: float = 0.1  # episodes held out to measure the dynamics model's error
@@ -151,7 +153,10 @@ def validate_config(cfg: Any) -> None:
     """Range and choice checks that a type schema cannot express; raises :class:`ConfigError`."""
     d, lab, pol, nb, bud = cfg.dynamics, cfg.labels, cfg.policy, cfg.noisebc, cfg.budget
     _check(cfg.data.source in DATA_SOURCES, "data.source", f"one of {DATA_SOURCES}", cfg.data.source)
-    _check(cfg.data.source != "npz" or bool(cfg.data.path), "data.path", "a file path with data.source=npz", cfg.data.path)
+    _check(cfg.data.source not in ("npz", "release_pickle") or bool(cfg.data.path), "data.path",
+           f"a file path with data.source={cfg.data.source}", cfg.data.path)
+    _check(cfg.data.source not in ("minari", "d4rl") or bool(cfg.data.dataset_id), "data.dataset_id",
+           f"a dataset name with data.source={cfg.data.source}", cfg.data.dataset_id)
     _check(0 <= cfg.data.validation_fraction < 1, "data.validation_fraction", "a value in [0, 1)", cfg.data.validation_fraction)
     _check(d.continuity in CONTINUITY_OPTIONS, "dynamics.continuity", f"one of {CONTINUITY_OPTIONS}", d.continuity)
     _check(d.activation in ACTIVATIONS, "dynamics.activation", f"one of {ACTIVATIONS}", d.activation)

@@ -47,6 +47,7 @@ from ccil_rl.modules.slack import SlackNetwork
 from ccil_rl.selection import select_dynamics
 from ccil_rl.objectives.dynamics import DynamicsLoss
 from ccil_rl.stats import paired_permutation_test, summarize
+from ccil_rl.data.loaders import load_d4rl, load_minari, load_release_pickle
 from ccil_rl.datasets import paper_data_path
 from ccil_rl.tasks import TaskSpec, get_task
 from ccil_rl.training import STEPS_PER_ITERATION, make_offline_trainer
@@ -63,6 +64,17 @@ def prepare_demonstrations(cfg: DictConfig, task: TaskSpec) -> TensorDictBase:
     count = cfg.task.demos or task.num_demos
     if cfg.budget.demos is not None:
         count = min(count, cfg.budget.demos)
+    if cfg.data.source in ("release_pickle", "minari", "d4rl"):
+        loaded = {
+            "release_pickle": lambda: load_release_pickle(cfg.data.path),
+            "minari": lambda: load_minari(cfg.data.dataset_id, num_episodes=count),
+            "d4rl": lambda: load_d4rl(cfg.data.dataset_id, num_episodes=count, root=cfg.data.root),
+        }[cfg.data.source]()
+        validate_demonstrations(
+            loaded, obs_dim=task.obs_dim, action_dim=task.action_dim,
+            action_low=task.action_low, action_high=task.action_high, source=f"data.source={cfg.data.source}",
+        )
+        return select_episodes(loaded, min(count, int(loaded["episode"].unique().numel())))
     if cfg.data.source in ("npz", "d4rl_paper"):
         path = cfg.data.path if cfg.data.source == "npz" else paper_data_path(task.name)
         demos = load_demonstrations(path)
