@@ -114,6 +114,7 @@ class BudgetConfig:
     max_dynamics_steps: Optional[int] = None
     max_policy_steps: Optional[int] = None
     demos: Optional[int] = None  # cap on the demonstration count
+    validation_episodes: int = 10  # episodes of each learning-curve probe on validation seeds (0: no probes)
 
 
 @dataclass
@@ -203,6 +204,7 @@ def validate_config(cfg: Any) -> None:
     _check(bud.max_dynamics_steps is None or bud.max_dynamics_steps >= 1, "budget.max_dynamics_steps", "a positive integer or null", bud.max_dynamics_steps)
     _check(bud.max_policy_steps is None or bud.max_policy_steps >= 1, "budget.max_policy_steps", "a positive integer or null", bud.max_policy_steps)
     _check(cfg.task.demos is None or cfg.task.demos >= 1, "task.demos", "a positive integer or null", cfg.task.demos)
+    _check(bud.validation_episodes >= 0, "budget.validation_episodes", "a non-negative integer", bud.validation_episodes)
     _check(bud.demos is None or bud.demos >= 1, "budget.demos", "a positive integer or null", bud.demos)
     _check(cfg.logger.backend in ("csv", "tensorboard", "wandb", "none"), "logger.backend", "csv, tensorboard, wandb or none", cfg.logger.backend)
     _check(cfg.threads is None or cfg.threads >= 1, "threads", "a positive integer or null", cfg.threads)

@@ -342,7 +342,8 @@ def run_seed(
         t = time.perf_counter()
         policy, steps = train_policy(
             method, demos, labels, cfg, task, seed=seed, logger=logger_for(method), progress=cfg.progress,
-            evaluation=_validation_return(task, validation_seed),
+            evaluation=(_validation_return(task, validation_seed, cfg.budget.validation_episodes)
+                        if cfg.budget.validation_episodes else None),
             checkpoint_dir=run_dir / "checkpoints" / f"seed{seed}_{method}",
         )
         timings["policies"] += time.perf_counter() - t

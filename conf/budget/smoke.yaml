@@ -5,3 +5,4 @@ eval_episodes: 8
 demos: 4
 max_dynamics_steps: 60
 max_policy_steps: 100
+validation_episodes: 0  # no learning-curve probes
