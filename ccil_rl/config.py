@@ -115,6 +115,7 @@ class BudgetConfig:
     max_policy_steps: Optional[int] = None
     demos: Optional[int] = None  # cap on the demonstration count
     validation_episodes: int = 10  # episodes of each learning-curve probe on validation seeds (0: no probes)
+    max_episode_steps: Optional[int] = None  # cap on demonstration and evaluation episode length (None: the task's)
 
 
 @dataclass
@@ -204,6 +205,7 @@ def validate_config(cfg: Any) -> None:
     _check(bud.max_dynamics_steps is None or bud.max_dynamics_steps >= 1, "budget.max_dynamics_steps", "a positive integer or null", bud.max_dynamics_steps)
     _check(bud.max_policy_steps is None or bud.max_policy_steps >= 1, "budget.max_policy_steps", "a positive integer or null", bud.max_policy_steps)
     _check(cfg.task.demos is None or cfg.task.demos >= 1, "task.demos", "a positive integer or null", cfg.task.demos)
+    _check(bud.max_episode_steps is None or bud.max_episode_steps >= 2, "budget.max_episode_steps", "an integer of at least 2 or null", bud.max_episode_steps)
     _check(bud.validation_episodes >= 0, "budget.validation_episodes", "a non-negative integer", bud.validation_episodes)
     _check(bud.demos is None or bud.demos >= 1, "budget.demos", "a positive integer or null", bud.demos)
     _check(cfg.logger.backend in ("csv", "tensorboard", "wandb", "none"), "logger.backend", "csv, tensorboard, wandb or none", cfg.logger.backend)

@@ -59,6 +59,12 @@ _NON_RESULT_FIELDS = ("progress", "resume", "seeds", "logger", "threads")
 
 
 # ---------------------------------------------------------------------------------------------- demos
+def episode_steps(cfg: DictConfig, task: TaskSpec) -> int:
+    """Steps per demonstration and evaluation episode: the task's horizon, capped by the budget."""
+    cap = cfg.budget.max_episode_steps
+    return min(task.horizon, cap) if cap else task.horizon
+
+
 def prepare_demonstrations(cfg: DictConfig, task: TaskSpec) -> TensorDictBase:
     """The expert demonstrations: collected with the task's expert, or loaded from ``data.path``."""
     count = cfg.task.demos or task.num_demos
@@ -84,7 +90,7 @@ def prepare_demonstrations(cfg: DictConfig, task: TaskSpec) -> TensorDictBase:
         )
         return select_episodes(demos, min(count, int(demos["episode"].unique().numel())))
     env = task.make_env(count, cfg.data.seed)
-    demos = collect_demonstrations(env, task.make_expert(), count, task.horizon)
+    demos = collect_demonstrations(env, task.make_expert(), count, episode_steps(cfg, task))
     env.close()
     return validate_demonstrations(demos, obs_dim=task.obs_dim, action_dim=task.action_dim)
 
@@ -288,7 +294,7 @@ def run_seed(
     def evaluate(policy) -> dict:
         t = time.perf_counter()
         out = evaluate_policy(
-            task.make_env, policy, episodes=episodes, max_steps=task.horizon, seed=eval_seed,
+            task.make_env, policy, episodes=episodes, max_steps=episode_steps(cfg, task), seed=eval_seed,
             success_fn=task.success_fn,
             observation_noise=cfg.eval.observation_noise, action_noise=cfg.eval.action_noise,
         )
@@ -342,7 +348,7 @@ def run_seed(
         t = time.perf_counter()
         policy, steps = train_policy(
             method, demos, labels, cfg, task, seed=seed, logger=logger_for(method), progress=cfg.progress,
-            evaluation=(_validation_return(task, validation_seed, cfg.budget.validation_episodes)
+            evaluation=(_validation_return(task, validation_seed, cfg.budget.validation_episodes, episode_steps(cfg, task))
                         if cfg.budget.validation_episodes else None),
             checkpoint_dir=run_dir / "checkpoints" / f"seed{seed}_{method}",
         )
@@ -355,11 +361,11 @@ def run_seed(
     return result
 
 
-def _validation_return(task: TaskSpec, seed: int, episodes: int = 10) -> Callable[[torch.nn.Module], dict]:
+def _validation_return(task: TaskSpec, seed: int, episodes: int, max_steps: int) -> Callable[[torch.nn.Module], dict]:
     """Learning-curve probe on validation env seeds (disjoint from evaluation seeds); logged only."""
 
     def probe(policy) -> dict:
-        out = evaluate_policy(task.make_env, policy, episodes=episodes, max_steps=task.horizon, seed=seed,
+        out = evaluate_policy(task.make_env, policy, episodes=episodes, max_steps=max_steps, seed=seed,
                               success_fn=task.success_fn)
         return {"validation_return": out["return_mean"]}
 

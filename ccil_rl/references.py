@@ -45,7 +45,7 @@ def measure_random_reference(results: dict) -> dict:
         eval_seed = cfg["eval"]["seed_offset"] + seed
         policy = TensorDictModule(UniformActions(task.action_low, task.action_high, eval_seed),
                                   ["observation"], ["action"])
-        out = evaluate_policy(task.make_env, policy, episodes=episodes, max_steps=task.horizon, seed=eval_seed,
+        out = evaluate_policy(task.make_env, policy, episodes=episodes, max_steps=min(task.horizon, cfg["budget"].get("max_episode_steps") or task.horizon), seed=eval_seed,
                               success_fn=task.success_fn, observation_noise=cfg["eval"]["observation_noise"],
                               action_noise=cfg["eval"]["action_noise"])
         per_seed.append({"seed": seed, "return_mean": out["return_mean"], "success_rate": out["success_rate"]})
