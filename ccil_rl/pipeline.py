@@ -90,7 +90,8 @@ def prepare_demonstrations(cfg: DictConfig, task: TaskSpec) -> TensorDictBase:
         )
         return select_episodes(demos, min(count, int(demos["episode"].unique().numel())))
     env = task.make_env(count, cfg.data.seed)
-    demos = collect_demonstrations(env, task.make_expert(), count, episode_steps(cfg, task))
+    demos = collect_demonstrations(env, task.make_expert(), count, episode_steps(cfg, task),
+                                   success_fn=task.success_fn, only_successful=task.successful_demos_only)
     env.close()
     return validate_demonstrations(demos, obs_dim=task.obs_dim, action_dim=task.action_dim)
 

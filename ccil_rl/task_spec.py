@@ -20,6 +20,7 @@ class TaskSpec:
         num_demos: demonstrations used (appendix Table 3).
         horizon: episode length.
         success_fn: ``[B, T]`` rollout -> ``[B]`` bool success per episode (None: no success metric).
+        successful_demos_only: discard demonstration episodes that fail ``success_fn`` and roll more.
         true_dynamics: exact one-step map ``(obs, action) -> next_obs`` where the project owns the
             simulator, else None.
     """
@@ -36,3 +37,4 @@ class TaskSpec:
     success_fn: Callable[[TensorDictBase], torch.Tensor] | None
     true_dynamics: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None
     description: str = ""
+    successful_demos_only: bool = False  # keep only expert episodes that meet success_fn (MetaWorld)

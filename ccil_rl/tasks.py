@@ -14,6 +14,7 @@ _DOMAIN_MODULES = (
     "ccil_rl.domains.pendulum",
     "ccil_rl.domains.drone",
     "ccil_rl.domains.mujoco",
+    "ccil_rl.domains.metaworld",
     "ccil_rl.domains.f1tenth",
 )
 

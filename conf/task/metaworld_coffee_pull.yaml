@@ -1,0 +1,27 @@
+# @package _global_
+# MetaWorld coffee-pull-v3. Settings of the authors' release (config coffee_pull): spectral normalisation
+# with per-layer cap 4, 512x512 dynamics for 100 epochs at batch 512; BackTrack labels by one backward-Euler
+# step, ε=0.3; BC 200 epochs at 512;
+# evaluation perturbed with σ=3e-4 on observations and actions, as in the release
+# (eval.observation_noise=0 eval.action_noise=0 for the clean env).
+defaults:
+  - override /dynamics: spectral
+  - override /labels: backtrack
+
+task:
+  name: metaworld_coffee_pull
+dynamics:
+  hidden: [512, 512]
+  spectral_cap: 4.0
+  epochs: 100
+  batch_size: 512
+labels:
+  solver: explicit
+  max_distance: 0.3
+policy:
+  epochs: 200
+  batch_size: 512
+  expert_fraction: null
+eval:
+  observation_noise: 3.0e-4
+  action_noise: 3.0e-4
