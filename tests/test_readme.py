@@ -39,8 +39,9 @@ def test_readme_cli_examples_use_known_config_groups():
                 continue
             for token in line.split("python -m ccil_rl", 1)[1].split("#")[0].split():
                 key, _, value = token.partition("=")
-                if "." not in key and key in groups:
-                    assert (ROOT / "conf" / key / f"{value}.yaml").exists(), token
+                if "." not in key and (key in groups or key == "hydra/launcher"):
+                    for choice in value.split(","):  # a multirun sweeps over comma-separated choices
+                        assert (ROOT / "conf" / key / f"{choice}.yaml").exists(), token
 
 
 @pytest.mark.slow
