@@ -3,7 +3,11 @@
 Pendulum: ``evaluate_policy`` (TorchRL env, batched BC policy, reward and step counting) on one batch of
 pendulums, against the bare one-step map on the same batch (no policy, no TorchRL).
 
-``python benchmarks/evaluation.py [--envs 100000] [--steps 500]``
+Hopper: ``evaluate_policy`` on ``--hopper-envs`` v5 Hoppers (one ``SyncVectorEnv``, one batched policy call per
+step, auto-reset after falls) against a single raw gymnasium ``Hopper-v5`` stepped with random actions and
+reset when it falls (no policy, no TorchRL).
+
+``python benchmarks/evaluation.py [--envs 100000] [--steps 500] [--hopper-envs 100] [--hopper-steps 300]``
 """
 from __future__ import annotations
 
@@ -26,6 +30,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--envs", type=int, default=100_000)
     parser.add_argument("--steps", type=int, default=500)
+    parser.add_argument("--hopper-envs", type=int, default=100)  # the evaluation protocol's episode count
+    parser.add_argument("--hopper-steps", type=int, default=300)
     args = parser.parse_args()
     task = get_task("pendulum_cont")
     policy = make_bc_policy(3, 1, task.action_low, task.action_high)
@@ -45,8 +51,36 @@ def main() -> None:
 
     ours_rate = n * t / best_time(ours, repeats=2)
     raw_rate = n * t / best_time(raw, repeats=2)
-    emit("evaluation", [case("pendulum", ours_rate, raw_rate, "env steps/s", higher_is_better=True)],
-         envs=n, steps=t, target="pendulum ≥ 1,000,000 env steps/s with the policy")
+    hopper_ours, hopper_raw = hopper_rates(args.hopper_envs, args.hopper_steps)
+    emit("evaluation", [case("pendulum", ours_rate, raw_rate, "env steps/s", higher_is_better=True),
+                        case("hopper", hopper_ours, hopper_raw, "env steps/s", higher_is_better=True)],
+         envs=n, steps=t, hopper_envs=args.hopper_envs, hopper_steps=args.hopper_steps,
+         target="pendulum ≥ 1,000,000 env steps/s with the policy; hopper ≥ 0.8× one raw env.step loop")
+
+
+def hopper_rates(envs: int, steps: int) -> tuple[float, float]:
+    """(batched evaluation with a 64x64 BC policy, raw single-env gymnasium stepping) in env steps/s."""
+    import gymnasium as gym
+    import numpy as np
+
+    task = get_task("hopper")
+    policy = make_bc_policy(task.obs_dim, task.action_dim, task.action_low, task.action_high)
+
+    def ours():
+        evaluate_policy(task.make_env, policy, episodes=envs, max_steps=steps, seed=0)
+
+    env = gym.make("Hopper-v5")
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, size=(envs * steps, 3)).astype(np.float32)
+
+    def raw():
+        env.reset(seed=0)
+        for a in actions:
+            _, _, terminated, truncated, _ = env.step(a)
+            if terminated or truncated:
+                env.reset()
+
+    return envs * steps / best_time(ours, repeats=2), envs * steps / best_time(raw, repeats=2)
 
 
 if __name__ == "__main__":
