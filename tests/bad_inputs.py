@@ -1,0 +1,134 @@
+"""The catalogue of bad inputs: each case builds its input and names the config overrides that feed it in.
+
+Used by ``tests/test_bad_inputs.py`` (every case must fail with exactly one line naming the field) and by
+``scripts/error_table.py``, which writes ``docs/errors.md`` from the messages the cases really produce.
+"""
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ccil_rl.data.demos import save_demonstrations
+
+
+def _trajectory_npz(path: Path, *, obs=None, act=None, lengths=(10, 10), obs_dim=3) -> str:
+    rng = np.random.default_rng(0)
+    n = int(sum(lengths))
+    obs = rng.normal(size=(n, obs_dim)).astype(np.float32) if obs is None else obs
+    act = rng.uniform(-1, 1, size=(n, 1)).astype(np.float32) if act is None else act
+    np.savez(path, observations=obs, actions=act, episode_lengths=np.asarray(lengths))
+    return str(path)
+
+
+def _nan(tmp: Path) -> list[str]:
+    obs = np.random.default_rng(0).normal(size=(20, 3)).astype(np.float32)
+    obs[3, 1] = np.nan
+    return ["data=npz", f"data.path={_trajectory_npz(tmp / 'nan.npz', obs=obs)}"]
+
+
+def _length_mismatch(tmp: Path) -> list[str]:
+    act = np.zeros((19, 1), np.float32)
+    return ["data=npz", f"data.path={_trajectory_npz(tmp / 'short.npz', act=act)}"]
+
+
+def _wrong_dim(tmp: Path) -> list[str]:
+    return ["data=npz", f"data.path={_trajectory_npz(tmp / 'dim.npz', obs_dim=5)}"]
+
+
+def _empty(tmp: Path) -> list[str]:
+    path = tmp / "empty.npz"
+    np.savez(path, observations=np.zeros((0, 3), np.float32), actions=np.zeros((0, 1), np.float32),
+             episode_lengths=np.zeros(0, np.int64))
+    return ["data=npz", f"data.path={path}"]
+
+
+def _one_step(tmp: Path) -> list[str]:
+    return ["data=npz", f"data.path={_trajectory_npz(tmp / 'one.npz', lengths=(1, 19))}"]
+
+
+def _text_obs(tmp: Path) -> list[str]:
+    obs = np.full((20, 3), "0.5")
+    return ["data=npz", f"data.path={_trajectory_npz(tmp / 'text.npz', obs=obs)}"]
+
+
+def _missing_key(tmp: Path) -> list[str]:
+    path = tmp / "nokey.npz"
+    np.savez(path, observations=np.zeros((20, 3), np.float32), actions=np.zeros((20, 1), np.float32))
+    return ["data=npz", f"data.path={path}"]
+
+
+def _action_out_of_box(tmp: Path) -> list[str]:
+    act = np.full((20, 1), 7.5, np.float32)
+    return ["data=npz", f"data.path={_trajectory_npz(tmp / 'box.npz', act=act)}"]
+
+
+def _across_boundary(tmp: Path) -> list[str]:
+    from ccil_rl.data.demos import from_trajectories
+
+    demos = from_trajectories(np.random.default_rng(0).normal(size=(20, 3)).astype(np.float32),
+                              np.zeros((20, 1), np.float32), np.array([10, 10]))
+    demos["next", "done"][8] = False  # episode 0 no longer ends where episode 1 starts
+    demos["next", "truncated"][8] = False
+    return ["data=npz", f"data.path={save_demonstrations(demos, tmp / 'boundary.npz')}"]
+
+
+def _corrupted(tmp: Path) -> list[str]:
+    good = Path(_trajectory_npz(tmp / "good.npz"))
+    path = tmp / "cut.npz"
+    path.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    return ["data=npz", f"data.path={path}"]
+
+
+def _pickle_with_code(tmp: Path) -> list[str]:
+    class Exploit:
+        def __reduce__(self):
+            import os
+            return (os.system, ("echo pwned",))
+
+    path = tmp / "evil.pkl"
+    path.write_bytes(pickle.dumps([{"observations": np.zeros((3, 3)), "actions": Exploit()}]))
+    return ["data=release_pickle", f"data.path={path}"]
+
+
+def _unwritable_dir(tmp: Path) -> list[str]:
+    blocker = tmp / "a_file"
+    blocker.write_text("not a folder")
+    return [f"hydra.run.dir={blocker / 'run'}"]
+
+
+def _const(*overrides: str) -> Callable[[Path], list[str]]:
+    return lambda tmp: list(overrides)
+
+
+# name -> (what is wrong, how to build it, the field the one-line error must name)
+CASES: dict[str, tuple[str, Callable[[Path], list[str]], str]] = {
+    "unknown_task": ("unknown task name", _const("task.name=nope"), "task.name"),
+    "negative_epochs": ("negative epochs", _const("dynamics.epochs=-1"), "dynamics.epochs"),
+    "negative_epsilon": ("ε_rej < 0", _const("labels.max_distance=-0.1"), "labels.max_distance"),
+    "quantile_outside": ("error quantile outside [0, 1]", _const("labels.error_quantile=1.5"), "labels.error_quantile"),
+    "bad_choice": ("unknown label mode", _const("labels.mode=sideways"), "labels.mode"),
+    "no_candidates": ("model selection with an empty grid", _const(
+        "dynamics.selection.mode=bound", "dynamics.selection.include_unconstrained=false",
+        "dynamics.selection.lipschitz=[]"), "dynamics.selection"),
+    "npz_without_path": ("data=npz without a path", _const("data=npz"), "data.path"),
+    "dataset_without_id": ("data=minari without a dataset id", _const("data=minari"), "data.dataset_id"),
+    "missing_file": ("a data file that does not exist", _const("data=npz", "data.path=/nonexistent/demos.npz"), "data.path"),
+    "corrupted_file": ("a truncated npz file", _corrupted, "data.path"),
+    "missing_key": ("an npz without episode_lengths", _missing_key, "data.path"),
+    "non_finite": ("NaN in the observations", _nan, "observation"),
+    "length_mismatch": ("20 observations, 19 actions", _length_mismatch, "observations"),
+    "wrong_dimension": ("5-dim observations for a 3-dim task", _wrong_dim, "observation"),
+    "empty": ("no trajectories", _empty, "empty.npz"),
+    "one_step": ("a one-step trajectory", _one_step, "episode_lengths"),
+    "text_dtype": ("observations stored as text", _text_obs, "observations"),
+    "action_outside": ("actions outside the action box", _action_out_of_box, "action"),
+    "across_boundary": ("a transition across an episode boundary", _across_boundary, "episode"),
+    "pickle_with_code": ("a release pickle that would run code", _pickle_with_code, "release pickle"),
+    "minari_missing": ("a Minari dataset that is not there", _const("data=minari", "data.dataset_id=nope/none-v0"), "data.dataset_id"),
+    "d4rl_missing": ("a D4RL dataset neither cached nor reachable", _const("data=d4rl", "data.dataset_id=not-a-dataset-v0", "data.root=/nonexistent/d4rl"), "data.dataset_id"),
+    "unwritable_run_dir": ("a run folder that cannot be created", _unwritable_dir, "hydra.run.dir"),
+    "paper_data_other_task": ("data=d4rl_paper for a task without paper data", _const("data=d4rl_paper"), "data.source=d4rl_paper"),
+}
