@@ -139,6 +139,7 @@ class Config:
     progress: bool = True
     resume: bool = True  # reuse finished seeds of an earlier run in the same directory and config
     threads: Optional[int] = None
+    video: bool = False  # write one animated episode per method and seed to <run dir>/videos/
 
 
 def register_configs() -> None:

@@ -45,17 +45,18 @@ from ccil_rl.modules.lipschitz import SpectralProjection
 from ccil_rl.modules.policy import make_bc_policy
 from ccil_rl.modules.slack import SlackNetwork
 from ccil_rl.selection import select_dynamics
+from ccil_rl.video import record_video
 from ccil_rl.objectives.dynamics import DynamicsLoss
 from ccil_rl.stats import paired_permutation_test, summarize
 from ccil_rl.data.loaders import load_d4rl, load_minari, load_release_pickle
 from ccil_rl.datasets import paper_data_path
-from ccil_rl.tasks import TaskSpec, get_task
+from ccil_rl.tasks import TASKS, TaskSpec, get_task
 from ccil_rl.training import STEPS_PER_ITERATION, make_offline_trainer
 from ccil_rl.transforms import StateNoise
 
 RESULTS_VERSION = 1
 # config fields that do not change results
-_NON_RESULT_FIELDS = ("progress", "resume", "seeds", "logger", "threads")
+_NON_RESULT_FIELDS = ("progress", "resume", "seeds", "logger", "threads", "video")
 
 
 # ---------------------------------------------------------------------------------------------- demos
@@ -358,6 +359,9 @@ def run_seed(
         scores = evaluate(policy)
         scores["optim_steps"] = steps
         result["methods"][method] = scores
+        if cfg.video:
+            record_video(task, policy, run_dir / "videos" / f"seed{seed}_{method}.gif", seed=eval_seed,
+                         steps=episode_steps(cfg, task))
     result["timings_s"] = dict(timings)
     return result
 
@@ -418,6 +422,9 @@ def run(cfg: DictConfig, run_dir: str | Path) -> dict:
     """Run the pipeline of ``cfg`` in ``run_dir``; return (and write) ``results.json``."""
     validate_config(cfg)
     task = get_task(cfg.task.name)
+    if cfg.video and task.animate is None:
+        raise ConfigError(f"video: no animation for task '{task.name}' (available for: "
+                          f"{', '.join(sorted(n for n, t in TASKS.items() if t.animate is not None))})")
     if cfg.threads is not None:
         torch.set_num_threads(cfg.threads)
     run_dir = Path(run_dir)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable
 
 import torch
@@ -21,6 +22,7 @@ class TaskSpec:
         horizon: episode length.
         success_fn: ``[B, T]`` rollout -> ``[B]`` bool success per episode (None: no success metric).
         successful_demos_only: discard demonstration episodes that fail ``success_fn`` and roll more.
+        animate: draws one episode's observations to a file (``video=true``); None: no animation.
         true_dynamics: exact one-step map ``(obs, action) -> next_obs`` where the project owns the
             simulator, else None.
     """
@@ -38,3 +40,4 @@ class TaskSpec:
     true_dynamics: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None
     description: str = ""
     successful_demos_only: bool = False  # keep only expert episodes that meet success_fn (MetaWorld)
+    animate: Callable[[torch.Tensor, Path], Path] | None = None  # observations [T, obs_dim] -> an animation file

@@ -10,6 +10,7 @@ from torchrl.envs import EnvBase
 from ccil_rl.envs import pendulum
 from ccil_rl.experts.pendulum import make_pendulum_expert
 from ccil_rl.task_spec import TaskSpec
+from ccil_rl.video import animate_pendulum
 
 
 def _upright_at_end(rollout: TensorDictBase) -> torch.Tensor:
@@ -35,6 +36,7 @@ def _pendulum_task(name: str, discontinuous: bool, num_demos: int, description: 
         success_fn=_upright_at_end,
         true_dynamics=partial(pendulum.pendulum_step, wall_angle=wall),
         description=description,
+        animate=animate_pendulum,
     )
 
 
