@@ -54,8 +54,10 @@ def test_table_has_one_row_per_results_file_with_ci_and_normalised_score(workspa
         lo, hi = r["methods"]["ccil"]["return_summary"]["ci95"]
         assert f"[{lo:.0f}, {hi:.0f}]" in row
         reference = json.loads((results / "references" / f"{name}.json").read_text())
-        score = report.normalised(r["methods"]["ccil"]["return_mean"], reference["return_mean"], r["expert"]["return_mean"])
-        assert f"/ {score:.2f} |" in row
+        expert, source = report.expert_score(r)
+        score = report.normalised(r["methods"]["ccil"]["return_mean"], reference["return_mean"], expert)
+        suffix = " (vs published expert)" if source == "published D4RL expert" else ""
+        assert f"/ {score:.2f}{suffix} |" in row
 
 
 def test_normalised_score_anchors():
