@@ -126,7 +126,7 @@ def main() -> None:
         init_random_frames=max(args.random_steps - frames, 0),
         exploration_type=ExplorationType.RANDOM,
     )
-    started = time.time()
+    started, frames_at_start = time.time(), frames
     for batch in collector:
         buffer.extend(batch.reshape(-1).cpu())
         frames += batch.numel()
@@ -145,7 +145,7 @@ def main() -> None:
             result = evaluate_policy(lambda n, s: make_mujoco_env(args.task, n, s), expert,
                                      episodes=EVAL_EPISODES, max_steps=EPISODE_STEPS, seed=EVAL_SEED)
             history.append({"frames": frames, "return_mean": result["return_mean"]})
-            rate = frames / max(time.time() - started, 1e-9)
+            rate = (frames - frames_at_start) / max(time.time() - started, 1e-9)
             print(f"{args.task}: {frames} steps, eval return {result['return_mean']:.1f} "
                   f"± {result['return_std']:.1f} (best {max(best, result['return_mean']):.1f}), "
                   f"{rate:.1f} steps/s this run", flush=True)
