@@ -62,7 +62,7 @@ _NON_RESULT_FIELDS = ("progress", "resume", "seeds", "logger", "threads", "video
 # ---------------------------------------------------------------------------------------------- demos
 def episode_steps(cfg: DictConfig, task: TaskSpec) -> int:
     """Steps per demonstration and evaluation episode: the task's horizon, capped by the budget."""
-    cap = cfg.budget.max_episode_steps
+    cap = cfg.budget.get("max_episode_steps")  # absent from results written before the field existed
     return min(task.horizon, cap) if cap else task.horizon
 
 

@@ -13,11 +13,12 @@ import sys
 from pathlib import Path
 
 import torch
+from omegaconf import OmegaConf
 from tensordict.nn import TensorDictModule
 from torch import nn
 
 from ccil_rl.evaluation import evaluate_policy
-from ccil_rl.pipeline import write_json
+from ccil_rl.pipeline import episode_steps, write_json
 from ccil_rl.tasks import get_task
 
 
@@ -45,7 +46,7 @@ def measure_random_reference(results: dict) -> dict:
         eval_seed = cfg["eval"]["seed_offset"] + seed
         policy = TensorDictModule(UniformActions(task.action_low, task.action_high, eval_seed),
                                   ["observation"], ["action"])
-        out = evaluate_policy(task.make_env, policy, episodes=episodes, max_steps=min(task.horizon, cfg["budget"].get("max_episode_steps") or task.horizon), seed=eval_seed,
+        out = evaluate_policy(task.make_env, policy, episodes=episodes, max_steps=episode_steps(OmegaConf.create(cfg), task), seed=eval_seed,
                               success_fn=task.success_fn, observation_noise=cfg["eval"]["observation_noise"],
                               action_noise=cfg["eval"]["action_noise"])
         per_seed.append({"seed": seed, "return_mean": out["return_mean"], "success_rate": out["success_rate"]})
