@@ -140,6 +140,7 @@ class Config:
     resume: bool = True  # reuse finished seeds of an earlier run in the same directory and config
     threads: Optional[int] = None
     video: bool = False  # write one animated episode per method and seed to <run dir>/videos/
+    checkpoint_every: int = 1000  # optimiser steps between Trainer checkpoints (a killed run resumes from the last)
 
 
 def register_configs() -> None:
@@ -211,3 +212,4 @@ def validate_config(cfg: Any) -> None:
     _check(bud.demos is None or bud.demos >= 1, "budget.demos", "a positive integer or null", bud.demos)
     _check(cfg.logger.backend in ("csv", "tensorboard", "wandb", "none"), "logger.backend", "csv, tensorboard, wandb or none", cfg.logger.backend)
     _check(cfg.threads is None or cfg.threads >= 1, "threads", "a positive integer or null", cfg.threads)
+    _check(cfg.checkpoint_every >= 1, "checkpoint_every", "a positive number of optimiser steps", cfg.checkpoint_every)

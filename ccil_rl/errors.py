@@ -1,8 +1,8 @@
-"""User-facing errors: raised for bad input, reported as one line by the command-line entry point."""
+"""User-facing errors: raised for bad input or a failed stage, reported as one line by the command line."""
 
 
 class CCILError(Exception):
-    """A mistake in the user's configuration or data; the message names the field and what was expected."""
+    """An error the user can act on; the message names the field or stage and what was expected."""
 
 
 class ConfigError(CCILError):
@@ -11,3 +11,7 @@ class ConfigError(CCILError):
 
 class DataError(CCILError):
     """Invalid or unreadable demonstrations."""
+
+
+class TrainingError(CCILError):
+    """A training stage that cannot go on (e.g. a non-finite loss)."""

@@ -1,7 +1,13 @@
 """The CCIL pipeline for one task over several seeds: demos → dynamics → labels → policies → evaluation.
 
 Each stage is a function that a script can call on its own; :func:`run` chains them, writes one JSON per
-finished seed (reused when a killed run is started again with the same config) and ``results.json``.
+finished seed and ``results.json``.
+
+Resuming: everything a seed computes lives under ``RUN_DIR/cache/<config hash>-<demos fingerprint>/seed<N>/``
+until the seed is finished — Trainer checkpoints of the dynamics models and policies (every 1,000 steps and at
+the end), the labels, each evaluation — so a run killed at any point and started again with the same
+command continues from there and writes the same ``results.json``; a changed config gets another key and
+never sees a stale artefact. Jobs that share a run directory take a file lock per seed.
 """
 from __future__ import annotations
 
@@ -9,8 +15,8 @@ import hashlib
 import importlib.util
 import json
 import math
-import os
 import platform
+import shutil
 import sys
 import tempfile
 import time
@@ -22,10 +28,11 @@ from typing import Any, Callable
 import torch
 import torchrl
 from omegaconf import DictConfig, OmegaConf
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from torchrl.objectives import BCLoss
 from torchrl.record.loggers import Logger, get_logger
 
+from ccil_rl.artifacts import file_lock, load_tensors, read_json, save_tensors, write_json
 from ccil_rl.config import METHODS, validate_config
 from ccil_rl.errors import ConfigError
 from ccil_rl.data.buffers import DYNAMICS_KEYS, make_buffer, make_mixed_buffer
@@ -56,7 +63,7 @@ from ccil_rl.transforms import StateNoise
 
 RESULTS_VERSION = 1
 # config fields that do not change results
-_NON_RESULT_FIELDS = ("progress", "resume", "seeds", "logger", "threads", "video")
+_NON_RESULT_FIELDS = ("progress", "resume", "seeds", "logger", "threads", "video", "checkpoint_every")
 
 
 # ---------------------------------------------------------------------------------------------- demos
@@ -108,6 +115,7 @@ def train_dynamics(
     logger: Logger | None = None,
     progress: bool = True,
     checkpoint_dir: Path | None = None,
+    checkpoint_every: int = 1000,
 ) -> tuple[ResidualDynamics, dict]:
     """Fit a :class:`ResidualDynamics` with :class:`DynamicsLoss` through a TorchRL Trainer; return it and
     its figures (validation error ε in raw units, Lipschitz bound and local Jacobian norms)."""
@@ -141,6 +149,8 @@ def train_dynamics(
         progress_bar=progress,
         post_optim=projection,
         checkpoint_dir=checkpoint_dir,
+        checkpoint_interval=_checkpoint_interval(checkpoint_every),
+        stage="dynamics training",
     )
     trainer.train()
     if projection is not None:
@@ -171,6 +181,11 @@ def dynamics_figures(
         "local_lipschitz_mean": float(local.mean()),
         "local_lipschitz_max": float(local.max()),
     }
+
+
+def _checkpoint_interval(every_steps: int) -> int:
+    """Trainer iterations between checkpoints (the Trainer saves when *more* than this many have passed)."""
+    return max(1, every_steps // STEPS_PER_ITERATION) - 1
 
 
 def _optim_steps(epochs: float, n: int, batch_size: int, cap: int | None) -> int:
@@ -249,9 +264,11 @@ def train_policy(
         task.obs_dim, task.action_dim, task.action_low, task.action_high,
         hidden=tuple(pcfg.hidden), activation=pcfg.activation, tanh_output=pcfg.tanh_output, observations=obs,
     )
+    generators = ()
     if method == "noisebc":
         noise = StateNoise(cfg.noisebc.sigma, scale=obs.std(0), mode=cfg.noisebc.mode, seed=seed)
         buffer = make_buffer(demos, transform=noise)
+        generators = (noise.generator,)
     elif method == "ccil":
         if labels is None:
             raise ValueError("ccil needs labels")
@@ -279,6 +296,9 @@ def train_policy(
         # about five learning-curve probes per training run
         evaluation_interval=max(1, math.ceil(steps / STEPS_PER_ITERATION) // 5),
         checkpoint_dir=checkpoint_dir,
+        checkpoint_interval=_checkpoint_interval(cfg.checkpoint_every),
+        generators=generators,
+        stage=f"{method} policy training",
     )
     trainer.train()
     return policy, steps
@@ -286,9 +306,13 @@ def train_policy(
 
 # ----------------------------------------------------------------------------------------- one seed
 def run_seed(
-    cfg: DictConfig, task: TaskSpec, demos: TensorDictBase, seed: int, run_dir: Path
+    cfg: DictConfig, task: TaskSpec, demos: TensorDictBase, seed: int, run_dir: Path, cache: Path | None = None
 ) -> dict:
-    """Everything for one seed: the expert reference, dynamics, labels, the policies and their scores."""
+    """Everything for one seed: the expert reference, dynamics, labels, the policies and their scores.
+
+    ``cache`` is this seed's directory of intermediate artefacts (see the module docstring); without one
+    nothing is checkpointed.
+    """
     timings: dict[str, float] = defaultdict(float)
     eval_seed = cfg.eval.seed_offset + seed
     episodes = cfg.budget.eval_episodes
@@ -303,6 +327,18 @@ def run_seed(
         timings["evaluation"] += time.perf_counter() - t
         return out
 
+    def cached_evaluation(name: str, make_policy: Callable[[], torch.nn.Module]) -> dict:
+        path = cache / f"{name}_evaluation.json" if cache is not None else None
+        scores = read_json(path) if path is not None else None
+        if scores is None:
+            scores = evaluate(make_policy())
+            if path is not None:
+                write_json(path, scores)
+        return scores
+
+    def checkpoint(name: str) -> Path | None:
+        return cache / name if cache is not None else None
+
     def logger_for(name: str) -> Logger | None:
         if cfg.logger.backend == "none":
             return None
@@ -312,7 +348,7 @@ def run_seed(
     expert = None
     if cfg.data.evaluate_expert:
         say("evaluating the expert")
-        expert = evaluate(task.make_expert())
+        expert = cached_evaluation("expert", task.make_expert)
     result: dict[str, Any] = {"seed": seed, "expert": expert, "methods": {}}
     labels = None
     if "ccil" in cfg.methods:
@@ -326,8 +362,8 @@ def run_seed(
                     caps = [c for c in (cfg.budget.max_dynamics_steps, cfg.dynamics.selection.max_steps) if c]
                     return train_dynamics(
                         train, validation, candidate, seed=seed, max_steps=min(caps) if caps else None,
-                        logger=None, progress=cfg.progress,
-                        checkpoint_dir=run_dir / "checkpoints" / f"seed{seed}_dynamics_candidate{index}",
+                        logger=None, progress=cfg.progress, checkpoint_dir=checkpoint(f"dynamics_candidate{index}"),
+                        checkpoint_every=cfg.checkpoint_every,
                     )
 
                 model, result["dynamics"], result["dynamics_selection"] = select_dynamics(
@@ -335,14 +371,14 @@ def run_seed(
             else:
                 model, result["dynamics"] = train_dynamics(
                     train, validation, cfg.dynamics, seed=seed, max_steps=cfg.budget.max_dynamics_steps,
-                    logger=logger_for("dynamics"), progress=cfg.progress,
-                    checkpoint_dir=run_dir / "checkpoints" / f"seed{seed}_dynamics",
+                    logger=logger_for("dynamics"), progress=cfg.progress, checkpoint_dir=checkpoint("dynamics"),
+                    checkpoint_every=cfg.checkpoint_every,
                 )
-            torch.save(model.state_dict(), run_dir / f"seed{seed}_dynamics.pt")
+            save_tensors(run_dir / f"seed{seed}_dynamics.pt", model.state_dict())
             timings["dynamics"] += time.perf_counter() - t
         say(f"generating {cfg.labels.mode} labels ({cfg.labels.solver})")
         t = time.perf_counter()
-        labels, result["labels"] = generate_labels(demos, cfg.labels, task, model=model, seed=seed)
+        labels, result["labels"] = cached_labels(demos, cfg.labels, task, model=model, seed=seed, cache=cache)
         timings["labels"] += time.perf_counter() - t
     validation_seed = 2 * cfg.eval.seed_offset + seed
     for method in cfg.methods:
@@ -352,11 +388,11 @@ def run_seed(
             method, demos, labels, cfg, task, seed=seed, logger=logger_for(method), progress=cfg.progress,
             evaluation=(_validation_return(task, validation_seed, cfg.budget.validation_episodes, episode_steps(cfg, task))
                         if cfg.budget.validation_episodes else None),
-            checkpoint_dir=run_dir / "checkpoints" / f"seed{seed}_{method}",
+            checkpoint_dir=checkpoint(f"{method}_policy"),
         )
         timings["policies"] += time.perf_counter() - t
-        torch.save(policy.state_dict(), run_dir / f"seed{seed}_{method}.pt")
-        scores = evaluate(policy)
+        save_tensors(run_dir / f"seed{seed}_{method}.pt", policy.state_dict())
+        scores = dict(cached_evaluation(method, lambda: policy))
         scores["optim_steps"] = steps
         result["methods"][method] = scores
         if cfg.video:
@@ -364,6 +400,20 @@ def run_seed(
                          steps=episode_steps(cfg, task))
     result["timings_s"] = dict(timings)
     return result
+
+
+def cached_labels(
+    demos: TensorDictBase, lcfg: DictConfig, task: TaskSpec, *, model: ResidualDynamics | None, seed: int,
+    cache: Path | None,
+) -> tuple[TensorDictBase, dict]:
+    """:func:`generate_labels`, stored in ``cache`` and read back from there on a resumed run."""
+    stored = load_tensors(cache / "labels.pt") if cache is not None else None
+    if stored is not None:
+        return TensorDict(stored["labels"], batch_size=[stored["count"]]), stored["stats"]
+    labels, stats = generate_labels(demos, lcfg, task, model=model, seed=seed)
+    if cache is not None:
+        save_tensors(cache / "labels.pt", {"labels": labels.to_dict(), "count": labels.shape[0], "stats": stats})
+    return labels, stats
 
 
 def _validation_return(task: TaskSpec, seed: int, episodes: int, max_steps: int) -> Callable[[torch.nn.Module], dict]:
@@ -405,19 +455,6 @@ def environment_info() -> dict:
     return {"torch": torch.__version__, "torchrl": torchrl.__version__, "cpu": cpu, "threads": torch.get_num_threads()}
 
 
-def write_json(path: Path, data: dict) -> None:
-    """Write JSON atomically: a reader never sees a half-written file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=1)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-
-
 def run(cfg: DictConfig, run_dir: str | Path) -> dict:
     """Run the pipeline of ``cfg`` in ``run_dir``; return (and write) ``results.json``."""
     validate_config(cfg)
@@ -440,8 +477,9 @@ def run(cfg: DictConfig, run_dir: str | Path) -> dict:
     timings: dict[str, float] = defaultdict(float)
 
     t = time.perf_counter()
-    demos = prepare_demonstrations(cfg, task)
-    save_demonstrations(demos, run_dir / "demos.npz")
+    with file_lock(run_dir / "cache" / "demos.lock"):
+        demos = cached_demonstrations(cfg, task, run_dir / "cache")
+        save_demonstrations(demos, run_dir / "demos.npz")
     timings["demos"] = time.perf_counter() - t
     # finished seeds are reused only for the same config and the very same demonstrations
     digest = f"{config_hash(cfg)}-{fingerprint(demos)}"
@@ -449,16 +487,46 @@ def run(cfg: DictConfig, run_dir: str | Path) -> dict:
     per_seed = []
     for seed in seeds:
         seed_file = run_dir / "seeds" / f"seed{seed}.json"
-        cached = _load_cached_seed(seed_file, digest) if cfg.resume else None
-        if cached is None:
-            cached = {"config_hash": digest, **run_seed(cfg, task, demos, seed, run_dir)}
-            write_json(seed_file, cached)
+        cache = run_dir / "cache" / digest / f"seed{seed}"
+        with file_lock(run_dir / "cache" / f"seed{seed}.lock"):
+            cached = _load_cached_seed(seed_file, digest) if cfg.resume else None
+            if cached is None:
+                if not cfg.resume:
+                    shutil.rmtree(cache, ignore_errors=True)
+                cached = {"config_hash": digest, **run_seed(cfg, task, demos, seed, run_dir, cache)}
+                write_json(seed_file, cached)
+            _remove_seed_cache(cache)
         per_seed.append(cached)
     timings.update(stage_timings(per_seed))
     timings["total"] = time.perf_counter() - start
     results = aggregate(cfg, task, seeds, per_seed, demos, dict(timings))
     write_json(run_dir / "results.json", results)
     return results
+
+
+def _remove_seed_cache(cache: Path) -> None:
+    """Drop a finished seed's intermediate artefacts (and the config's directory once it is empty)."""
+    shutil.rmtree(cache, ignore_errors=True)
+    try:
+        cache.parent.rmdir()
+    except OSError:
+        pass  # other seeds of this config are still in progress, or it is already gone
+
+
+def cached_demonstrations(cfg: DictConfig, task: TaskSpec, cache: Path) -> TensorDictBase:
+    """:func:`prepare_demonstrations`; demonstrations collected from the expert are kept in ``cache`` under a
+    key of the settings that produced them, so a restarted run does not collect them again."""
+    if cfg.data.source != "expert":
+        return prepare_demonstrations(cfg, task)  # a file or dataset: reading it again is cheap
+    settings = {"task": OmegaConf.to_container(cfg.task, resolve=True), "data": OmegaConf.to_container(cfg.data, resolve=True),
+                "demos": cfg.budget.demos, "steps": episode_steps(cfg, task)}
+    key = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
+    path = cache / f"demos-{key}.npz"
+    if cfg.resume and path.exists():
+        return load_demonstrations(path)
+    demos = prepare_demonstrations(cfg, task)
+    save_demonstrations(demos, path)
+    return demos
 
 
 def stage_timings(per_seed: list[dict]) -> dict[str, float]:
@@ -471,13 +539,8 @@ def stage_timings(per_seed: list[dict]) -> dict[str, float]:
 
 
 def _load_cached_seed(path: Path, digest: str) -> dict | None:
-    if not path.exists():
-        return None
-    try:
-        data = json.loads(path.read_text())
-    except (json.JSONDecodeError, OSError):
-        return None
-    return data if data.get("config_hash") == digest else None
+    data = read_json(path)
+    return data if data is not None and data.get("config_hash") == digest else None
 
 
 def aggregate(cfg: DictConfig, task: TaskSpec, seeds: list[int], per_seed: list[dict], demos, timings) -> dict:

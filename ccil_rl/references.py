@@ -18,7 +18,8 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 
 from ccil_rl.evaluation import evaluate_policy
-from ccil_rl.pipeline import episode_steps, write_json
+from ccil_rl.artifacts import write_json
+from ccil_rl.pipeline import episode_steps
 from ccil_rl.tasks import get_task
 
 

@@ -4,10 +4,15 @@ The Trainer iterates a collector; offline, :class:`OfflineIterator` yields empty
 ``process_optim_batch`` hook draws the real batch from a replay buffer. One Trainer "frame" is one
 outer iteration of ``steps_per_iteration`` optimiser steps, so the progress bar, ``log_interval`` and
 the checkpoint interval are counted in iterations.
+
+With a ``checkpoint_dir`` the Trainer saves itself (model, optimiser, the hooks' counters, the RNG
+states) every few iterations and at the end, and a new Trainer built on the same directory continues from
+there: a killed run resumes and draws exactly the batches an uninterrupted one would have drawn.
 """
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 from typing import Callable, Protocol
 
@@ -18,6 +23,9 @@ from torchrl.objectives import LossModule
 from torchrl.record.loggers import Logger
 from torchrl.trainers import DefaultOptimizationStepper, Trainer
 
+from ccil_rl.artifacts import GeneratorStates
+from ccil_rl.errors import TrainingError
+
 
 STEPS_PER_ITERATION = 100  # optimiser steps per Trainer iteration (the progress-bar unit)
 
@@ -27,24 +35,30 @@ class SampleSource(Protocol):
 
 
 class OfflineIterator:
-    """Collector stand-in for offline training: ``n_iterations`` empty batches."""
+    """Collector stand-in for offline training: ``n_iterations`` empty batches, fewer after a resume."""
 
     init_random_frames = 0
 
     def __init__(self, n_iterations: int) -> None:
         self.n_iterations = n_iterations
+        self.done = 0
 
     def __iter__(self):
-        return (TensorDict(batch_size=[1]) for _ in range(self.n_iterations))
+        while self.done < self.n_iterations:
+            self.done += 1
+            yield TensorDict(batch_size=[1])
 
     def shutdown(self) -> None:
         pass
 
+    def update_policy_weights_(self) -> None:
+        """Nothing to synchronise: there is no acting policy (the Trainer calls this after a resume)."""
+
     def state_dict(self) -> dict:
-        return {}
+        return {"done": self.done}
 
     def load_state_dict(self, state_dict: dict) -> None:
-        pass
+        self.done = int(state_dict["done"])
 
 
 class BufferSampler:
@@ -64,6 +78,12 @@ class BufferSampler:
         self.remaining -= 1
         return self.buffer.sample(self.batch_size)
 
+    def state_dict(self) -> dict:
+        return {"remaining": self.remaining}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        self.remaining = int(state_dict["remaining"])
+
 
 class PeriodicLog:
     """``post_steps_log`` hook calling ``fn() -> dict`` every ``interval`` iterations (and at the last one)."""
@@ -79,6 +99,41 @@ class PeriodicLog:
         out = dict(self.fn())
         out["log_pbar"] = self.log_pbar
         return out
+
+    def state_dict(self) -> dict:
+        return {"count": self.count}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        self.count = int(state_dict["count"])
+
+
+class GuardedOptimizationStepper(DefaultOptimizationStepper):
+    """One Adam step on the sum of the ``loss*`` entries, refusing a non-finite loss.
+
+    A NaN or infinite loss would silently poison the weights; here it stops training with a one-line
+    :class:`~ccil_rl.errors.TrainingError` naming the stage, the step and the loss terms.
+    """
+
+    def __init__(self, stage: str) -> None:
+        super().__init__()
+        self.stage = stage
+
+    def step(self, trainer: Trainer, sub_batch: TensorDictBase) -> TensorDictBase:
+        losses = trainer.compute_loss(sub_batch)
+        terms = {key: value for key, value in losses.items() if key.startswith("loss")}
+        loss = sum(terms.values())
+        if not torch.isfinite(loss):
+            values = ", ".join(f"{key}={float(value.detach()):.3g}" for key, value in terms.items())
+            raise TrainingError(
+                f"{self.stage}: non-finite loss at optimiser step {trainer._optim_count} ({values}); "
+                "lower the learning rate or check the data for extreme values"
+            )
+        loss.backward()
+        grad_norm = self._compute_and_clip_grad_norm(trainer.optimizer, trainer.clip_grad_norm, trainer.clip_norm)
+        losses["grad_norm"] = torch.tensor(grad_norm)
+        trainer.optimizer.step()
+        trainer.optimizer.zero_grad()
+        return losses.detach()
 
 
 def make_offline_trainer(
@@ -96,14 +151,19 @@ def make_offline_trainer(
     evaluation: Callable[[], dict] | None = None,
     evaluation_interval: int = 10,
     checkpoint_dir: str | Path | None = None,
-    checkpoint_interval: int = 50,
+    checkpoint_interval: int = 10,
+    generators: tuple[torch.Generator, ...] = (),
+    stage: str = "training",
 ) -> Trainer:
     """A :class:`~torchrl.trainers.Trainer` that runs ``optim_steps`` Adam steps on batches from ``buffer``.
 
     Args:
         post_optim: called after every optimiser step (e.g. the spectral-norm projection).
         evaluation: called every ``evaluation_interval`` iterations; its dict is logged.
-        checkpoint_dir: where the Trainer writes its checkpoint (``torchrl.checkpoint`` format).
+        checkpoint_dir: where the Trainer writes its checkpoint (``torchrl.checkpoint`` format) every
+            ``checkpoint_interval`` iterations and at the end; an existing checkpoint there is resumed.
+        generators: random generators used by the buffer's transforms, checkpointed with the global RNG.
+        stage: the name error messages use (e.g. "dynamics training").
     """
     if optim_steps < 1:
         raise ValueError(f"optim_steps must be at least 1, got {optim_steps}")
@@ -124,15 +184,26 @@ def make_offline_trainer(
         optim_steps_per_batch=steps_per_iteration,
         loss_module=loss_module,
         optimizer=optimizer,
-        optimization_stepper=DefaultOptimizationStepper(),
+        optimization_stepper=GuardedOptimizationStepper(stage),
         logger=logger,
         progress_bar=progress_bar,
         log_interval=0,  # the Trainer logs when more than log_interval iterations have passed
         **kwargs,
     )
-    trainer.register_op("process_optim_batch", BufferSampler(buffer, batch_size, optim_steps))
+    sampler = BufferSampler(buffer, batch_size, optim_steps)
+    trainer.register_op("process_optim_batch", sampler)
+    trainer.register_module("sampler", sampler)
+    if generators:
+        trainer.register_module("generators", GeneratorStates(generators))
     if post_optim is not None:
         trainer.register_op("post_optim", post_optim)
     if evaluation is not None:
-        trainer.register_op("post_steps_log", PeriodicLog(evaluation, evaluation_interval, n_iterations))
+        probe = PeriodicLog(evaluation, evaluation_interval, n_iterations)
+        trainer.register_op("post_steps_log", probe)
+        trainer.register_module("evaluation_probe", probe)
+    if checkpoint_dir is not None and Checkpoint.is_checkpoint(Path(checkpoint_dir)):
+        trainer.load_from_file(Path(checkpoint_dir))
+        if progress_bar:
+            done = optim_steps - sampler.remaining
+            print(f"{stage}: resuming at optimiser step {done}/{optim_steps} from {checkpoint_dir}", file=sys.stderr)
     return trainer

@@ -15,7 +15,8 @@ from pathlib import Path
 from omegaconf import OmegaConf
 
 from ccil_rl.data.demos import load_demonstrations
-from ccil_rl.pipeline import aggregate, format_table, stage_timings, write_json
+from ccil_rl.artifacts import write_json
+from ccil_rl.pipeline import aggregate, format_table, stage_timings
 from ccil_rl.tasks import get_task
 
 

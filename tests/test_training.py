@@ -12,7 +12,9 @@ from torchrl.record.loggers import CSVLogger
 
 from ccil_rl.data.buffers import make_buffer, make_mixed_buffer
 from ccil_rl.modules.policy import make_bc_policy
+from ccil_rl.errors import TrainingError
 from ccil_rl.training import make_offline_trainer
+from ccil_rl.transforms import StateNoise
 
 LOW, HIGH = torch.tensor([-3.0]), torch.tensor([3.0])
 W = torch.tensor([[0.8, -0.5, 0.3]])
@@ -185,3 +187,52 @@ def test_trainer_checkpoint(tmp_path):
     assert ckpt.is_dir()
     written = [str(p.relative_to(ckpt)) for p in ckpt.rglob("*")]
     assert any("loss_module" in p for p in written) and any("optim" in p for p in written), written
+
+
+def test_a_non_finite_loss_stops_training_naming_the_stage_and_step():
+    data = _linear_data(64)
+    data["action"][40] = float("nan")  # reached once a batch contains row 40
+    policy, loss = _bc(data)
+    before = [p.detach().clone() for p in policy.parameters()]
+    trainer = make_offline_trainer(loss, make_buffer(data), optim_steps=50, batch_size=64, progress_bar=False,
+                                   stage="bc policy training")
+    with pytest.raises(TrainingError, match=r"^bc policy training: non-finite loss at optimiser step 1 \(loss_bc=nan\)"):
+        trainer.train()
+    assert all(torch.equal(a, b) for a, b in zip(before, policy.parameters())), "no step was taken on the NaN loss"
+
+
+class _Interrupt(Exception):
+    pass
+
+
+def _train_with_checkpoints(ckpt: Path, *, interrupt_at: int | None = None, noise_seed: int = 3):
+    """60 BC steps on noisy observations (a transform with its own generator), checkpointed every 20 steps."""
+    torch.manual_seed(0)
+    data = _linear_data(256)
+    policy, loss = _bc(data)
+    noise = StateNoise(0.1, scale=torch.ones(3), seed=noise_seed)
+    trainer = make_offline_trainer(
+        loss, make_buffer(data, transform=noise), optim_steps=60, batch_size=16, steps_per_iteration=10,
+        progress_bar=False, checkpoint_dir=ckpt, checkpoint_interval=1, generators=(noise.generator,),
+    )
+    steps = []
+
+    def count():
+        steps.append(1)
+        if interrupt_at is not None and len(steps) == interrupt_at:
+            raise _Interrupt
+
+    trainer.register_op("post_optim", count)
+    try:
+        trainer.train()
+    except _Interrupt:
+        pass
+    return [p.detach().clone() for p in policy.parameters()], len(steps)
+
+
+def test_training_resumes_from_its_checkpoint_with_the_same_batches_and_noise(tmp_path):
+    uninterrupted, _ = _train_with_checkpoints(tmp_path / "a")
+    _train_with_checkpoints(tmp_path / "b", interrupt_at=35)  # last checkpoint after step 20
+    resumed, steps_after_resume = _train_with_checkpoints(tmp_path / "b")
+    assert steps_after_resume == 40
+    assert all(torch.equal(x, y) for x, y in zip(uninterrupted, resumed))
