@@ -5,7 +5,9 @@ pendulums, against the bare one-step map on the same batch (no policy, no TorchR
 
 Hopper: ``evaluate_policy`` on ``--hopper-envs`` v5 Hoppers (one ``SyncVectorEnv``, one batched policy call per
 step, auto-reset after falls) against a single raw gymnasium ``Hopper-v5`` stepped with random actions and
-reset when it falls (no policy, no TorchRL).
+reset when it falls (no policy, no TorchRL). ``hopper_gym_vector`` separates what the simulator costs when
+``--hopper-envs`` of them are stepped together: gymnasium's own ``SyncVectorEnv`` of that many Hoppers with
+random actions (no policy, no TorchRL) against the same single raw env.
 
 ``python benchmarks/evaluation.py [--envs 100000] [--steps 500] [--hopper-envs 100] [--hopper-steps 300]``
 """
@@ -31,7 +33,7 @@ def main() -> None:
     parser.add_argument("--envs", type=int, default=100_000)
     parser.add_argument("--steps", type=int, default=500)
     parser.add_argument("--hopper-envs", type=int, default=100)  # the evaluation protocol's episode count
-    parser.add_argument("--hopper-steps", type=int, default=300)
+    parser.add_argument("--hopper-steps", type=int, default=1000)  # one full episode
     args = parser.parse_args()
     task = get_task("pendulum_cont")
     policy = make_bc_policy(3, 1, task.action_low, task.action_high)
@@ -51,15 +53,17 @@ def main() -> None:
 
     ours_rate = n * t / best_time(ours, repeats=2)
     raw_rate = n * t / best_time(raw, repeats=2)
-    hopper_ours, hopper_raw = hopper_rates(args.hopper_envs, args.hopper_steps)
+    hopper_ours, hopper_raw, hopper_vector = hopper_rates(args.hopper_envs, args.hopper_steps)
     emit("evaluation", [case("pendulum", ours_rate, raw_rate, "env steps/s", higher_is_better=True),
-                        case("hopper", hopper_ours, hopper_raw, "env steps/s", higher_is_better=True)],
+                        case("hopper", hopper_ours, hopper_raw, "env steps/s", higher_is_better=True),
+                        case("hopper_gym_vector", hopper_vector, hopper_raw, "env steps/s", higher_is_better=True)],
          envs=n, steps=t, hopper_envs=args.hopper_envs, hopper_steps=args.hopper_steps,
          target="pendulum ≥ 1,000,000 env steps/s with the policy; hopper ≥ 0.8× one raw env.step loop")
 
 
-def hopper_rates(envs: int, steps: int) -> tuple[float, float]:
-    """(batched evaluation with a 64x64 BC policy, raw single-env gymnasium stepping) in env steps/s."""
+def hopper_rates(envs: int, steps: int) -> tuple[float, float, float]:
+    """(batched evaluation with a 64x64 BC policy, raw single-env gymnasium stepping, gymnasium's vector env
+    of ``envs`` Hoppers) in env steps/s."""
     import gymnasium as gym
     import numpy as np
 
@@ -80,7 +84,18 @@ def hopper_rates(envs: int, steps: int) -> tuple[float, float]:
             if terminated or truncated:
                 env.reset()
 
-    return envs * steps / best_time(ours, repeats=2), envs * steps / best_time(raw, repeats=2)
+    vector = gym.vector.SyncVectorEnv([lambda: gym.make("Hopper-v5") for _ in range(envs)],
+                                      autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+    batched_actions = actions.reshape(steps, envs, 3)
+
+    def raw_vector():
+        vector.reset(seed=0)
+        for a in batched_actions:
+            vector.step(a)
+
+    total = envs * steps
+    return (total / best_time(ours, repeats=2), total / best_time(raw, repeats=2),
+            total / best_time(raw_vector, repeats=2))
 
 
 if __name__ == "__main__":

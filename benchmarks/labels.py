@@ -5,6 +5,9 @@ Jacobian (``torch.autograd.functional.jacobian``) and one dense NumPy solve per 
 the same trained model (Hopper dimensions: obs 11, action 3, 512×512) and the same 25,000 transitions; the
 reference is timed on a subset and reported as labels/s. Labels must agree to 1e-5.
 
+``explicit_vs_one_forward_pass`` bounds the explicit case: an explicit label is one network pass, so its rate
+cannot exceed that of the bare 512×512 network on the same 25,000 inputs (ratio ≤ 1 means compute-bound).
+
 ``python benchmarks/labels.py [--transitions 25000] [--reference-samples 300]``
 """
 from __future__ import annotations
@@ -91,6 +94,9 @@ def main() -> None:
         ref = reference_labels(model, obs[sub], act[sub], obs[sub], implicit=solver != "explicit", tol=tol)
         agreement[name] = float((ours["observation"][sub] - ref).abs().max())
         cases.append(case(name, data.shape[0] / ours_time, args.reference_samples / ref_time, "labels/s", higher_is_better=True))
+    x = model.normalized_inputs(obs, act)
+    forward_rate = data.shape[0] / best_time(lambda: model.net(x), repeats=3)
+    cases.append(case("explicit_vs_one_forward_pass", cases[0]["ours"], forward_rate, "labels/s", higher_is_better=True))
     full = CorrectiveLabeler(model, mode="backtrack", solver="explicit", tolerance=tol)
     full_rate = data.shape[0] / best_time(lambda: full(data), repeats=2)
     cases.append(case("backtrack_explicit_with_label_error", full_rate, cases[0]["reference"], "labels/s", higher_is_better=True))

@@ -12,7 +12,9 @@ from ccil_rl.modules.lipschitz import (
     SpectralProjection,
     jacobian_spectral_norm,
     linear_layers,
+    linearize_mlp,
     network_lipschitz_bound,
+    power_iteration_norm,
 )
 from ccil_rl.modules.slack import SlackNetwork
 from ccil_rl.objectives.dynamics import CONTINUITY_OPTIONS, DynamicsLoss
@@ -303,3 +305,50 @@ def test_jacobian_spectral_norm_differentiable():
     est.sum().backward()
     assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in mlp.parameters() if p.ndim == 2)
     assert not jacobian_spectral_norm(mlp, x, iterations=5).requires_grad
+
+
+@pytest.mark.parametrize("activation", ["tanh", "relu", "elu"])
+def test_linearized_mlp_products_match_autograd(activation):
+    torch.manual_seed(0)
+    mlp = ResidualDynamics(4, 2, hidden=(16, 16), activation=activation).net.double()
+    x, v, u = torch.randn(12, 6, dtype=torch.float64), torch.randn(12, 6, dtype=torch.float64), torch.randn(12, 4, dtype=torch.float64)
+    out, (jvp_fn, vjp_fn) = linearize_mlp(mlp, x)
+    jac = vmap(jacrev(mlp))(x)  # [12, 4, 6]
+    torch.testing.assert_close(out, mlp(x))
+    torch.testing.assert_close(jvp_fn(v), torch.einsum("noi,ni->no", jac, v))
+    torch.testing.assert_close(vjp_fn(u), torch.einsum("noi,no->ni", jac, u))
+    exact = _exact_jacobian_norm(mlp, x)
+    est = power_iteration_norm((jvp_fn, vjp_fn), torch.randn(12, 6, dtype=torch.float64), iterations=200)
+    torch.testing.assert_close(est, exact, rtol=1e-3, atol=0)
+
+
+def test_linearize_mlp_refuses_layers_it_cannot_differentiate():
+    with pytest.raises(TypeError, match="unsupported layer Softplus"):
+        linearize_mlp(torch.nn.Sequential(torch.nn.Linear(3, 3), torch.nn.Softplus()), torch.randn(2, 3))
+
+
+@pytest.mark.parametrize("wrt", ["joint", "state"])
+def test_model_linearization_is_the_jacobian_of_the_raw_residual(wrt):
+    torch.manual_seed(0)
+    data = TensorDict({"observation": 3 * torch.randn(64, 4) + 1, "action": 0.2 * torch.randn(64, 2),
+                       "next": {"observation": torch.randn(64, 4)}}, [64])
+    model = ResidualDynamics(4, 2, hidden=(16,), activation="tanh").fit_normalization(data).double()
+    obs, act = data["observation"][:8].double(), data["action"][:8].double()
+    residual, (jvp_fn, vjp_fn) = model.linearize(obs, act, wrt=wrt)
+    torch.testing.assert_close(residual, model.residual(obs, act))
+    if wrt == "joint":
+        jac = vmap(jacrev(lambda x: model.residual(x[:4], x[4:])))(torch.cat((obs, act), -1))
+    else:
+        jac = vmap(jacrev(lambda s, a: model.residual(s, a)))(obs, act)
+    v, u = torch.randn(8, jac.shape[-1], dtype=torch.float64), torch.randn(8, 4, dtype=torch.float64)
+    torch.testing.assert_close(jvp_fn(v), torch.einsum("noi,ni->no", jac, v))
+    torch.testing.assert_close(vjp_fn(u), torch.einsum("noi,no->ni", jac, u))
+
+
+def test_the_jacobian_penalty_differentiates_through_the_linearization():
+    torch.manual_seed(0)
+    mlp = ResidualDynamics(3, 1, hidden=(8,), activation="relu").net
+    _, products = linearize_mlp(mlp, torch.randn(10, 4))
+    est = power_iteration_norm(products, torch.randn(10, 4), iterations=3, differentiable=True)
+    est.sum().backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in mlp.parameters() if p.ndim == 2)

@@ -29,7 +29,7 @@ from torch import nn
 
 from ccil_rl.labels.solvers import ResidualFn, solve_fixed_point, solve_newton
 from ccil_rl.modules.dynamics import ResidualDynamics
-from ccil_rl.modules.lipschitz import jacobian_spectral_norm
+from ccil_rl.modules.lipschitz import jacobian_spectral_norm, power_iteration_norm
 
 MODES = ("backtrack", "disturbed_action")
 SOLVERS = ("explicit", "fixed_point", "newton")
@@ -103,9 +103,9 @@ class CorrectiveLabeler(TensorDictModuleBase):
             raise ValueError(f"error_quantile must be in [0, 1], got {error_quantile}")
         if error_quantile is not None and not estimate_error:
             raise ValueError("error_quantile filters on label_error, which needs estimate_error=True")
-        if isinstance(residual_fn, ResidualDynamics):
-            self.model = residual_fn
-            residual_fn = residual_fn.residual
+        self.model = residual_fn if isinstance(residual_fn, ResidualDynamics) else None
+        if self.model is not None:
+            residual_fn = self.model.residual
         self.residual_fn = residual_fn
         self.mode, self.solver = mode, solver
         self.num_draws = num_draws if mode == "disturbed_action" else 1
@@ -141,6 +141,15 @@ class CorrectiveLabeler(TensorDictModuleBase):
             self.residual_fn, init, action, target, tolerance=self.tolerance, max_iterations=self.max_iterations
         )
 
+    def _local_lipschitz(self, obs: torch.Tensor, act: torch.Tensor, probe: torch.Tensor) -> torch.Tensor:
+        """``‖∂f̂/∂(s, a)‖₂`` at each expert point: from the model's own Jacobian products when there is a
+        model, through ``torch.func`` for any other residual function."""
+        if self.model is not None:
+            _, products = self.model.linearize(obs, act)
+            return power_iteration_norm(products, probe, iterations=self.power_iterations)
+        joint = lambda x: self.residual_fn(x[..., : obs.shape[-1]], x[..., obs.shape[-1]:])
+        return jacobian_spectral_norm(joint, torch.cat((obs, act), -1), iterations=self.power_iterations, init=probe)
+
     def _label_chunk(
         self, obs: torch.Tensor, act: torch.Tensor, nxt: torch.Tensor, noise: torch.Tensor, probe: torch.Tensor
     ) -> dict[str, torch.Tensor]:
@@ -156,10 +165,7 @@ class CorrectiveLabeler(TensorDictModuleBase):
         state = torch.where(converged[..., None], state, anchor_obs)
         if self.estimate_error:
             # the local Lipschitz figure depends on the expert point only: once per transition, not per draw
-            joint = lambda x: self.residual_fn(x[..., : obs.shape[-1]], x[..., obs.shape[-1]:])
-            local_l = jacobian_spectral_norm(
-                joint, torch.cat((obs, act), -1), iterations=self.power_iterations, init=probe
-            ).repeat_interleave(self.num_draws, 0)
+            local_l = self._local_lipschitz(obs, act, probe).repeat_interleave(self.num_draws, 0)
         else:
             local_l = torch.full(state.shape[:-1], float("nan"))
         gap = torch.cat((state - anchor_obs, label_action - anchor_act), -1).norm(dim=-1)

@@ -9,7 +9,12 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.modules import MLP
 
-from ccil_rl.modules.lipschitz import jacobian_spectral_norm, network_lipschitz_bound
+from ccil_rl.modules.lipschitz import (
+    JacobianProducts,
+    linearize_mlp,
+    network_lipschitz_bound,
+    power_iteration_norm,
+)
 from ccil_rl.modules.normalization import Normalizer
 
 PREDICTION_KEY = ("next", "observation_pred")
@@ -63,11 +68,36 @@ class ResidualDynamics(nn.Module):
         """Global bound of the network in normalised coordinates (product of layer spectral norms)."""
         return network_lipschitz_bound(self.net)
 
+    def linearize(
+        self, observation: torch.Tensor, action: torch.Tensor, wrt: str = "joint"
+    ) -> tuple[torch.Tensor, JacobianProducts]:
+        """``f̂(s, a)`` in raw units and the products ``v ↦ J v``, ``u ↦ Jᵀ u`` of its Jacobian with respect to
+        ``(s, a)`` (``wrt="joint"``) or ``s`` alone (``wrt="state"``), in raw units, at every row."""
+        if wrt not in ("joint", "state"):
+            raise ValueError(f"wrt must be 'joint' or 'state', got {wrt!r}")
+        out, (jvp_net, vjp_net) = linearize_mlp(self.net, self.normalized_inputs(observation, action))
+        n_in = self.obs_dim if wrt == "state" else self.obs_dim + self.action_dim
+        in_scale = torch.cat((self.obs_norm.scale, self.action_norm.scale)).reciprocal()[:n_in]
+        out_scale = self.residual_norm.scale
+
+        def jvp_fn(v: torch.Tensor) -> torch.Tensor:
+            v = v * in_scale
+            if wrt == "state":
+                v = torch.cat((v, v.new_zeros(*v.shape[:-1], self.action_dim)), -1)
+            return jvp_net(v) * out_scale
+
+        def vjp_fn(u: torch.Tensor) -> torch.Tensor:
+            return vjp_net(u * out_scale)[..., :n_in] * in_scale
+
+        return self.residual_norm.inverse(out), (jvp_fn, vjp_fn)
+
+    @torch.no_grad()
     def state_jacobian_norm(
         self, observation: torch.Tensor, action: torch.Tensor, iterations: int = 20
     ) -> torch.Tensor:
         """Per-sample local Lipschitz figure ``‖∂f̂/∂s‖₂`` in raw units (what the label solvers see)."""
-        return jacobian_spectral_norm(lambda s: self.residual(s, action), observation, iterations=iterations)
+        _, products = self.linearize(observation, action, wrt="state")
+        return power_iteration_norm(products, torch.randn(observation.shape), iterations=iterations)
 
 
 def make_dynamics_module(model: ResidualDynamics) -> TensorDictModule:

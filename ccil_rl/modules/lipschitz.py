@@ -1,7 +1,9 @@
 """Lipschitz figures of MLPs: exact network bounds, spectral-norm projection, local Jacobian norms.
 
-All estimates of ``‖J‖₂`` at data points use power iteration with Jacobian-vector products
-(``torch.func.jvp`` / ``vjp``), never a full Jacobian.
+All estimates of ``‖J‖₂`` at data points use power iteration with Jacobian-vector products, never a full
+Jacobian. For an MLP of Linear layers and elementwise activations, :func:`linearize_mlp` builds those products
+from one forward pass (the layers' weights and the activations' slopes), which costs a fraction of
+``torch.func.jvp`` / ``vjp``; any other function goes through ``torch.func``.
 """
 from __future__ import annotations
 
@@ -10,6 +12,63 @@ from typing import Callable
 import torch
 from torch import nn
 from torch.func import jvp, vjp
+
+
+_SLOPES: dict[type, Callable[[torch.Tensor], torch.Tensor]] = {
+    nn.ReLU: lambda h: (h > 0).to(h.dtype),
+    nn.Tanh: lambda h: 1 - torch.tanh(h).square(),
+    nn.ELU: lambda h: torch.where(h > 0, torch.ones_like(h), torch.exp(h)),  # alpha = 1
+}
+
+JacobianProducts = tuple[Callable[[torch.Tensor], torch.Tensor], Callable[[torch.Tensor], torch.Tensor]]
+
+
+def linearize_mlp(net: nn.Module, x: torch.Tensor) -> tuple[torch.Tensor, JacobianProducts]:
+    """``net(x)`` and the maps ``v ↦ J v`` and ``u ↦ Jᵀ u`` of its Jacobian at every row of ``x``.
+
+    ``net`` must be a sequence of ``nn.Linear`` and ReLU / Tanh / ELU(1) modules (torchrl's ``MLP``);
+    anything else raises ``TypeError``. The products keep the autograd graph of the weights (and of the
+    slopes for smooth activations), so ``‖J v‖`` can be penalised.
+    """
+    layers = list(net) if isinstance(net, nn.Sequential) else [net]
+    steps: list[tuple[str, torch.Tensor]] = []
+    h = x
+    for layer in layers:
+        if isinstance(layer, nn.Linear):
+            steps.append(("linear", layer.weight))
+        elif type(layer) in _SLOPES and (not isinstance(layer, nn.ELU) or layer.alpha == 1.0):
+            steps.append(("slope", _SLOPES[type(layer)](h)))
+        else:
+            raise TypeError(f"linearize_mlp: unsupported layer {type(layer).__name__}")
+        h = layer(h)
+
+    def jvp_fn(v: torch.Tensor) -> torch.Tensor:
+        for kind, value in steps:
+            v = v @ value.T if kind == "linear" else v * value
+        return v
+
+    def vjp_fn(u: torch.Tensor) -> torch.Tensor:
+        for kind, value in reversed(steps):
+            u = u @ value if kind == "linear" else u * value
+        return u
+
+    return h, (jvp_fn, vjp_fn)
+
+
+def power_iteration_norm(
+    products: JacobianProducts, v: torch.Tensor, *, iterations: int, differentiable: bool = False
+) -> torch.Tensor:
+    """Per-row ``‖J‖₂`` estimated from ``(v ↦ J v, u ↦ Jᵀ u)`` starting at ``v``; with ``differentiable`` the
+    last product keeps its graph (the iterations themselves run without one)."""
+    jvp_fn, vjp_fn = products
+    v = nn.functional.normalize(v, dim=-1)
+    with torch.no_grad():
+        for _ in range(iterations):
+            v = nn.functional.normalize(vjp_fn(jvp_fn(v)), dim=-1)
+    if differentiable:
+        return jvp_fn(v).norm(dim=-1)
+    with torch.no_grad():
+        return jvp_fn(v).norm(dim=-1)
 
 
 def linear_layers(module: nn.Module) -> list[nn.Linear]:

@@ -23,7 +23,7 @@ from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 
 from ccil_rl.modules.dynamics import ResidualDynamics
-from ccil_rl.modules.lipschitz import jacobian_spectral_norm
+from ccil_rl.modules.lipschitz import linearize_mlp, power_iteration_norm
 from ccil_rl.modules.slack import SlackNetwork
 
 CONTINUITY_OPTIONS = ("none", "spectral", "sampling", "jacobian", "slack")
@@ -115,9 +115,9 @@ class DynamicsLoss(LossModule):
         return (ratio - self.lipschitz).clamp_min(0).mean(0)
 
     def _jacobian_violation(self, x: torch.Tensor) -> torch.Tensor:
-        sigma = jacobian_spectral_norm(
-            self.model.net, x, iterations=self.power_iterations, differentiable=True
-        )
+        _, products = linearize_mlp(self.model.net, x)
+        sigma = power_iteration_norm(products, torch.randn(x.shape, dtype=x.dtype, device=x.device),
+                                     iterations=self.power_iterations, differentiable=True)
         return (sigma - self.lipschitz).clamp_min(0)
 
     @dispatch
