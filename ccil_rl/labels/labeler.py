@@ -127,19 +127,15 @@ class CorrectiveLabeler(TensorDictModuleBase):
         return action
 
     def _solve(self, init, action, target):
+        """Label states and whether each one is a valid root (explicit labels: whether it is finite)."""
         if self.solver == "explicit":
             state = target - self.residual_fn(init, action)
-            # how far the explicit label is from the exact root costs one more pass; part of the error figures
-            res = (
-                (state + self.residual_fn(state, action) - target).norm(dim=-1)
-                if self.estimate_error
-                else torch.full(state.shape[:-1], float("nan"))
-            )
-            return state, torch.isfinite(state).all(-1), res
+            return state, torch.isfinite(state).all(-1)
         solve = solve_newton if self.solver == "newton" else solve_fixed_point
-        return solve(
+        state, converged, _ = solve(
             self.residual_fn, init, action, target, tolerance=self.tolerance, max_iterations=self.max_iterations
         )
+        return state, converged
 
     def _local_lipschitz(self, obs: torch.Tensor, act: torch.Tensor, probe: torch.Tensor) -> torch.Tensor:
         """``‖∂f̂/∂(s, a)‖₂`` at each expert point: from the model's own Jacobian products when there is a
@@ -160,7 +156,7 @@ class CorrectiveLabeler(TensorDictModuleBase):
             anchor_obs, anchor_act = obs.repeat_interleave(reps, 0), act.repeat_interleave(reps, 0)
             label_action = self._clip_action(anchor_act + noise)
             target = nxt.repeat_interleave(reps, 0)
-        state, converged, root_error = self._solve(anchor_obs, label_action, target)
+        state, converged = self._solve(anchor_obs, label_action, target)
         converged = converged & torch.isfinite(state).all(-1)
         state = torch.where(converged[..., None], state, anchor_obs)
         if self.estimate_error:
@@ -174,7 +170,6 @@ class CorrectiveLabeler(TensorDictModuleBase):
             "action": label_action,
             "label_error": local_l * gap,
             "distance": (state - anchor_obs).norm(dim=-1),
-            "root_error": root_error,
             "converged": converged,
             "target_observation": target,
         }
