@@ -119,6 +119,13 @@ class BudgetConfig:
 
 
 @dataclass
+class RobustnessConfig:
+    enabled: bool = False  # label-action error, perturbation sweep and label certificates (ccil_rl.robustness)
+    levels: list[float] = field(default_factory=lambda: [0.0, 0.01, 0.03, 0.1])  # perturbation sizes σ in [0, 1]
+    episodes: int = 20  # evaluation episodes per level, on the evaluation seeds
+
+
+@dataclass
 class LoggerConfig:
     backend: str = "csv"  # csv | tensorboard | wandb | none
 
@@ -133,6 +140,7 @@ class Config:
     noisebc: NoiseBCConfig = field(default_factory=NoiseBCConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     budget: BudgetConfig = field(default_factory=BudgetConfig)
+    robustness: RobustnessConfig = field(default_factory=RobustnessConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     methods: list[str] = field(default_factory=lambda: list(METHODS))
     seeds: Optional[list[int]] = None  # None: the budget's seeds
@@ -212,4 +220,8 @@ def validate_config(cfg: Any) -> None:
     _check(bud.demos is None or bud.demos >= 1, "budget.demos", "a positive integer or null", bud.demos)
     _check(cfg.logger.backend in ("csv", "tensorboard", "wandb", "none"), "logger.backend", "csv, tensorboard, wandb or none", cfg.logger.backend)
     _check(cfg.threads is None or cfg.threads >= 1, "threads", "a positive integer or null", cfg.threads)
+    rob = cfg.robustness
+    _check(len(rob.levels) > 0 and all(0.0 <= level <= 1.0 for level in rob.levels), "robustness.levels",
+           "a non-empty list of perturbation sizes in [0, 1]", list(rob.levels))
+    _check(rob.episodes >= 1, "robustness.episodes", "a positive number of episodes", rob.episodes)
     _check(cfg.checkpoint_every >= 1, "checkpoint_every", "a positive number of optimiser steps", cfg.checkpoint_every)

@@ -51,6 +51,7 @@ from ccil_rl.modules.dynamics import ResidualDynamics, make_dynamics_module
 from ccil_rl.modules.lipschitz import SpectralProjection
 from ccil_rl.modules.policy import make_bc_policy
 from ccil_rl.modules.slack import SlackNetwork
+from ccil_rl.robustness import LABEL_ACTION_CAVEAT, label_action_error, label_certificates, perturbation_sweep
 from ccil_rl.selection import select_dynamics
 from ccil_rl.video import record_video
 from ccil_rl.objectives.dynamics import DynamicsLoss
@@ -350,9 +351,8 @@ def run_seed(
         say("evaluating the expert")
         expert = cached_evaluation("expert", task.make_expert)
     result: dict[str, Any] = {"seed": seed, "expert": expert, "methods": {}}
-    labels = None
+    labels, model = None, None
     if "ccil" in cfg.methods:
-        model = None
         if cfg.labels.dynamics == "learned":
             say(f"training the dynamics model ({cfg.dynamics.continuity})")
             t = time.perf_counter()
@@ -381,6 +381,7 @@ def run_seed(
         labels, result["labels"] = cached_labels(demos, cfg.labels, task, model=model, seed=seed, cache=cache)
         timings["labels"] += time.perf_counter() - t
     validation_seed = 2 * cfg.eval.seed_offset + seed
+    policies = {}
     for method in cfg.methods:
         say(f"training and evaluating {method}")
         t = time.perf_counter()
@@ -395,11 +396,42 @@ def run_seed(
         scores = dict(cached_evaluation(method, lambda: policy))
         scores["optim_steps"] = steps
         result["methods"][method] = scores
+        policies[method] = policy
         if cfg.video:
             record_video(task, policy, run_dir / "videos" / f"seed{seed}_{method}.gif", seed=eval_seed,
                          steps=episode_steps(cfg, task))
+    if cfg.robustness.enabled:
+        say("measuring robustness")
+        t = time.perf_counter()
+        result["robustness"] = robustness_figures(cfg, task, policies, labels, eval_seed)
+        if labels is not None and model is not None and task.true_dynamics is not None:
+            result["labels"]["certificate"] = label_certificates(
+                labels, demos, model, task.true_dynamics, mode=cfg.labels.mode, solver=cfg.labels.solver)
+        timings["robustness"] += time.perf_counter() - t
     result["timings_s"] = dict(timings)
     return result
+
+
+def robustness_figures(
+    cfg: DictConfig, task: TaskSpec, policies: dict[str, torch.nn.Module], labels: TensorDictBase | None,
+    eval_seed: int,
+) -> dict:
+    """Per method: the label-action error on the accepted labels and the return under growing perturbations."""
+    rcfg = cfg.robustness
+
+    def sweep(policy) -> dict:
+        return perturbation_sweep(
+            lambda obs_noise, act_noise: evaluate_policy(
+                task.make_env, policy, episodes=rcfg.episodes, max_steps=episode_steps(cfg, task), seed=eval_seed,
+                success_fn=task.success_fn, observation_noise=obs_noise, action_noise=act_noise),
+            list(rcfg.levels))
+
+    return {
+        "label_action_error": ({m: label_action_error(p, labels) for m, p in policies.items()}
+                               if labels is not None else None),
+        "label_action_error_caveat": LABEL_ACTION_CAVEAT,
+        "perturbation": {m: sweep(p) for m, p in policies.items()},
+    }
 
 
 def cached_labels(
@@ -585,6 +617,9 @@ def aggregate(cfg: DictConfig, task: TaskSpec, seeds: list[int], per_seed: list[
         "oracle_label_error_mean": _mean([r["oracle_label_error_mean"] for r in label_rows]),
         "per_seed": label_rows,
     } if label_rows else {"generated": 0, "accepted": 0, "label_error_mean": None, "oracle_label_error_mean": None}
+    certificates = [r["certificate"] for r in label_rows if r.get("certificate")]
+    if certificates:
+        labels["certificate_within_bound_fraction"] = _mean([c["within_bound_fraction"] for c in certificates])
     return {
         "version": RESULTS_VERSION,
         "task": task.name,
@@ -599,8 +634,28 @@ def aggregate(cfg: DictConfig, task: TaskSpec, seeds: list[int], per_seed: list[
         "labels": labels,
         "dynamics": [r["dynamics"] for r in per_seed if "dynamics" in r],
         "dynamics_selection": [{"seed": r["seed"], **r["dynamics_selection"]} for r in per_seed if "dynamics_selection" in r],
+        "robustness": aggregate_robustness(per_seed),
         "timings_s": timings,
     }
+
+
+def aggregate_robustness(per_seed: list[dict]) -> dict | None:
+    """Means over seeds of the per-method robustness figures (None when robustness was not measured)."""
+    rows = [r["robustness"] for r in per_seed if r.get("robustness")]
+    if not rows:
+        return None
+    methods = list(rows[0]["perturbation"])
+    out: dict[str, Any] = {"label_action_error": None, "label_action_error_caveat": rows[0]["label_action_error_caveat"]}
+    if rows[0]["label_action_error"] is not None:
+        out["label_action_error"] = {m: _mean([r["label_action_error"][m]["mean"] for r in rows]) for m in methods}
+    levels = rows[0]["perturbation"][methods[0]]["levels"]
+    out["perturbation"] = {"levels": levels, **{
+        m: {key: [float(sum(col) / len(col)) if None not in col else None
+                  for col in zip(*(r["perturbation"][m][key] for r in rows))]
+            for key in ("observation_return_mean", "action_return_mean", "observation_success_rate", "action_success_rate")}
+        for m in methods}}
+    out["per_seed"] = [{"seed": r["seed"], **r["robustness"]} for r in per_seed if r.get("robustness")]
+    return out
 
 
 def _mean(values: list) -> float | None:

@@ -1,0 +1,131 @@
+"""Robustness of trained policies off the expert's states, and certificates of the corrective labels.
+
+- :func:`label_action_error` (appendix C.3): how far a policy's action is from the corrective label's action at
+  the generated states. A label is *one* corrective action per generated state, not every one, so a large
+  discrepancy does not prove a policy wrong; it measures agreement with CCIL's corrections.
+- :func:`perturbation_sweep`: mean return under growing observation and action perturbations (the release's
+  mixing perturbation, :class:`~ccil_rl.transforms.EvalPerturbation`).
+- :func:`label_certificates` (Theorems 4.2 and 4.3): for each accepted label, the theorem's bound on the model's
+  error at that label, computed from local figures at its expert point, checked against the error measured
+  with the task's true dynamics. The Lipschitz constants are power-iteration estimates at the expert point,
+  not certified over a neighbourhood; where the true dynamics are discontinuous near a label (the pendulum's
+  wall), the local constants miss the jump and the bound can fail — the check reports how often.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from ccil_rl.modules.dynamics import ResidualDynamics
+from ccil_rl.modules.lipschitz import jacobian_spectral_norm
+
+LABEL_ACTION_CAVEAT = ("labels hold one corrective action per generated state, not every corrective action; "
+                       "the error measures agreement with CCIL's corrections, not correctness (appendix C.3)")
+QUANTILES = {"p50": 0.5, "p90": 0.9, "p99": 0.99, "max": 1.0}
+
+NextStateFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+
+
+def _distribution(values: torch.Tensor) -> dict:
+    if values.numel() == 0:
+        return {"mean": None, **dict.fromkeys(QUANTILES)}
+    qs = values.float().quantile(torch.tensor(list(QUANTILES.values()))).tolist()
+    return {"mean": float(values.mean()), **dict(zip(QUANTILES, qs))}
+
+
+@torch.no_grad()
+def label_action_error(policy: TensorDictModuleBase, labels: TensorDictBase) -> dict:
+    """Distribution of ``‖π(s^G) − a^G‖`` over the accepted labels (appendix C.3)."""
+    accepted = labels[labels["accepted"]]
+    if accepted.shape[0] == 0:
+        return {"labels": 0, **_distribution(torch.empty(0))}
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        out = policy(TensorDict({"observation": accepted["observation"]}, batch_size=accepted.shape))
+    return {"labels": int(accepted.shape[0]), **_distribution((out["action"] - accepted["action"]).norm(dim=-1))}
+
+
+def perturbation_sweep(
+    evaluate: Callable[[float, float], dict], levels: list[float]
+) -> dict:
+    """Mean return (and success rate) at each perturbation level, for observations and actions separately.
+
+    ``evaluate(observation_noise, action_noise)`` evaluates the policy once with those perturbations.
+    """
+    sweep: dict = {"levels": list(levels)}
+    for kind in ("observation", "action"):
+        rows = [evaluate(level, 0.0) if kind == "observation" else evaluate(0.0, level) for level in levels]
+        sweep[f"{kind}_return_mean"] = [r["return_mean"] for r in rows]
+        sweep[f"{kind}_success_rate"] = [r["success_rate"] for r in rows]
+    return sweep
+
+
+def _local_norm(fn: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, iterations: int) -> torch.Tensor:
+    return jacobian_spectral_norm(fn, x, iterations=iterations, generator=torch.Generator().manual_seed(0))
+
+
+def label_certificates(
+    labels: TensorDictBase,
+    demos: TensorDictBase,
+    model: ResidualDynamics,
+    next_state: NextStateFn,
+    *,
+    mode: str,
+    solver: str,
+    iterations: int = 10,
+) -> dict:
+    """Theorem 4.2 (BackTrack) or 4.3 (DisturbedAction) bounds for every accepted label, against the truth.
+
+    Per label, with ``(s*, a*)`` its expert point, ``f`` the true and ``f̂`` the learned residual dynamics:
+
+    - measured: ``‖f(s^G, a^G) − f̂(s^G, a^G)‖``, the model's error at the label (the theorems' left side);
+    - BackTrack: ``ε + (K̂_s + K_s)·‖s^G − s*‖`` with ``ε = ‖f̂(s*, a*) − f(s*, a*)‖`` on that training
+      transition; explicit labels are not exact roots, which the theorem does not cover, so their bound
+      gets the extra ``K̂_s·‖s^G − s*‖`` that separates them from the root;
+    - DisturbedAction: ``K_a·‖Δ‖ + (1 + K_s)·‖s^G − s*‖ + ε_opt`` with ``Δ = a^G − a*`` and ``ε_opt`` the
+      label's root residual; the per-label ``‖s^G − s*‖`` replaces ``ε_rej``, which bounds it.
+
+    ``K̂_s``, ``K_s``, ``K_a`` are local state / action Lipschitz figures of ``f̂`` and ``f`` at ``(s*, a*)``.
+    """
+    accepted = labels[labels["accepted"]]
+    if accepted.shape[0] == 0:
+        return {"labels": 0, "within_bound_fraction": None, "bound": _distribution(torch.empty(0)),
+                "measured": _distribution(torch.empty(0))}
+    # local figures once per expert point (DisturbedAction makes several labels per point)
+    points, per_label = accepted["source_index"].unique(return_inverse=True)
+    s_point, a_point = demos["observation"][points], demos["action"][points]
+    s_star, a_star = s_point[per_label], a_point[per_label]
+    s_g, a_g = accepted["observation"], accepted["action"]
+    true_residual = lambda s, a: next_state(s, a) - s
+    with torch.no_grad():
+        measured = (true_residual(s_g, a_g) - model.residual(s_g, a_g)).norm(dim=-1)
+        gap = (s_g - s_star).norm(dim=-1)
+    k_true_state = _local_norm(lambda s: true_residual(s, a_point), s_point, iterations)[per_label]
+    if mode == "backtrack":
+        with torch.no_grad():
+            eps = (model.residual(s_point, a_point) - true_residual(s_point, a_point)).norm(dim=-1)[per_label]
+        k_model = model.state_jacobian_norm(s_point, a_point, iterations=iterations)[per_label]
+        extra = k_model * gap if solver == "explicit" else torch.zeros_like(gap)
+        bound = eps + (k_model + k_true_state) * gap + extra
+        figures = {"epsilon_mean": float(eps.mean()), "model_state_lipschitz_mean": float(k_model.mean())}
+    else:
+        k_true_action = _local_norm(lambda a: true_residual(s_point, a), a_point, iterations)[per_label]
+        with torch.no_grad():
+            root_residual = (s_g + model.residual(s_g, a_g) - accepted["target_observation"]).norm(dim=-1)
+        delta = (a_g - a_star).norm(dim=-1)
+        bound = k_true_action * delta + (1 + k_true_state) * gap + root_residual
+        figures = {"true_action_lipschitz_mean": float(k_true_action.mean()), "delta_mean": float(delta.mean()),
+                   "root_residual_mean": float(root_residual.mean())}
+    return {
+        "theorem": "4.2" if mode == "backtrack" else "4.3",
+        "labels": int(accepted.shape[0]),
+        "within_bound_fraction": float((measured <= bound).float().mean()),
+        "measured": _distribution(measured),
+        "bound": _distribution(bound),
+        "distance_mean": float(gap.mean()),
+        "true_state_lipschitz_mean": float(k_true_state.mean()),
+        **figures,
+    }

@@ -1,0 +1,101 @@
+"""Robustness figures: the label-action error, perturbation sweeps, and the Theorem 4.2/4.3 label certificates."""
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
+
+from ccil_rl.data.buffers import DYNAMICS_KEYS, make_buffer
+from ccil_rl.labels.labeler import CorrectiveLabeler
+from ccil_rl.modules.dynamics import ResidualDynamics, make_dynamics_module
+from ccil_rl.objectives.dynamics import DynamicsLoss
+from ccil_rl.robustness import label_action_error, label_certificates, perturbation_sweep
+from ccil_rl.training import make_offline_trainer
+
+from test_cli import COMMON, _describe, run_cli
+
+
+def _policy(fn):
+    return TensorDictModule(fn, in_keys=["observation"], out_keys=["action"])
+
+
+def _labels(n=6):
+    obs = torch.randn(n, 3)
+    return TensorDict({"observation": obs, "action": obs[:, :1].clone(), "accepted": torch.arange(n) % 3 != 0}, [n])
+
+
+def test_label_action_error_is_the_distance_to_the_label_actions_on_accepted_labels():
+    labels = _labels()
+    assert label_action_error(_policy(lambda o: o[:, :1]), labels)["mean"] == pytest.approx(0.0)
+    out = label_action_error(_policy(lambda o: o[:, :1] + 0.5), labels)
+    assert out["labels"] == 4 and out["mean"] == pytest.approx(0.5) and out["max"] == pytest.approx(0.5)
+    labels["accepted"][:] = False
+    assert label_action_error(_policy(lambda o: o[:, :1]), labels) == {"labels": 0, "mean": None, "p50": None,
+                                                                        "p90": None, "p99": None, "max": None}
+
+
+def test_the_perturbation_sweep_varies_one_kind_at_a_time():
+    calls = []
+
+    def evaluate(obs_noise, act_noise):
+        calls.append((obs_noise, act_noise))
+        return {"return_mean": -(obs_noise + 10 * act_noise), "success_rate": None}
+
+    sweep = perturbation_sweep(evaluate, [0.0, 0.1])
+    assert calls == [(0.0, 0.0), (0.1, 0.0), (0.0, 0.0), (0.0, 0.1)]
+    assert sweep["observation_return_mean"] == [0.0, -0.1] and sweep["action_return_mean"] == [0.0, -1.0]
+
+
+@pytest.fixture(scope="module")
+def linear_model():
+    """A smooth model of a linear residual system fitted on 512 transitions, and the system's next-state map."""
+    g = torch.Generator().manual_seed(0)
+    A, B = 0.2 * torch.randn(3, 3, generator=g), 0.3 * torch.randn(3, 1, generator=g)
+    next_state = lambda s, a: s + s @ A.T + a @ B.T
+    s, a = torch.randn(512, 3, generator=g), torch.randn(512, 1, generator=g)
+    demos = TensorDict({"observation": s, "action": a, "next": {"observation": next_state(s, a)}}, [512])
+    torch.manual_seed(0)
+    model = ResidualDynamics(3, 1, hidden=(32, 32), activation="tanh").fit_normalization(demos)
+    loss = DynamicsLoss(make_dynamics_module(model))
+    make_offline_trainer(loss, make_buffer(demos, keys=DYNAMICS_KEYS), optim_steps=600, batch_size=128,
+                         lr=3e-3, progress_bar=False).train()
+    return model.requires_grad_(False), demos, next_state
+
+
+@pytest.mark.parametrize("mode,solver", [("backtrack", "fixed_point"), ("backtrack", "explicit"),
+                                         ("disturbed_action", "fixed_point")])
+def test_labels_of_a_continuous_system_stay_within_their_certificate(linear_model, mode, solver):
+    model, demos, next_state = linear_model
+    labels = CorrectiveLabeler(model, mode=mode, solver=solver, num_draws=3, action_noise=0.05)(demos)
+    cert = label_certificates(labels, demos, model, next_state, mode=mode, solver=solver)
+    assert cert["theorem"] == ("4.2" if mode == "backtrack" else "4.3")
+    assert cert["labels"] == int(labels["accepted"].sum()) > 0
+    assert cert["within_bound_fraction"] >= 0.99, cert
+    assert 0 < cert["measured"]["mean"] <= cert["bound"]["mean"]
+
+
+def test_a_discontinuity_between_a_label_and_its_expert_point_breaks_the_certificate(linear_model):
+    model, demos, next_state = linear_model
+    labels = CorrectiveLabeler(model, mode="backtrack", solver="fixed_point")(demos)
+    label, expert = labels["observation"][0, 0], demos["observation"][0, 0]
+    wall = (label + expert) / 2  # a jump in the true dynamics between label 0 and its expert point
+    jumping = lambda s, a: next_state(s, a) + (s[..., :1] > wall).float() * torch.tensor([1.0, 0.0, 0.0])
+    cert = label_certificates(labels, demos, model, jumping, mode="backtrack", solver="fixed_point")
+    assert cert["within_bound_fraction"] < 1.0
+
+
+def test_robustness_lands_in_results_json(tmp_path):
+    proc, _ = run_cli("task=pendulum_cont", *COMMON, "seeds=[0]", "robustness.enabled=true", "robustness.episodes=2",
+                      "robustness.levels=[0.0,0.1]", run_dir=tmp_path)
+    assert proc.returncode == 0, _describe(proc)
+    results = json.loads((tmp_path / "results.json").read_text())
+    rob = results["robustness"]
+    assert set(rob["label_action_error"]) == {"bc", "noisebc", "ccil"}
+    assert all(value >= 0 for value in rob["label_action_error"].values())
+    assert rob["perturbation"]["levels"] == [0.0, 0.1]
+    assert len(rob["perturbation"]["ccil"]["action_return_mean"]) == 2
+    assert 0.0 <= results["labels"]["certificate_within_bound_fraction"] <= 1.0
+    assert results["labels"]["per_seed"][0]["certificate"]["theorem"] == "4.3"
