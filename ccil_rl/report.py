@@ -184,6 +184,54 @@ def label_table(results: dict[str, dict]) -> list[str]:
     return lines
 
 
+def robustness_table(results: dict[str, dict]) -> list[str]:
+    """Label-action error per method, returns at the largest perturbation, and the label certificates."""
+    rows = {name: r for name, r in results.items() if r.get("robustness")}
+    if not rows:
+        return []
+    lines = ["Label-action error: mean `‖π(s^G) − a^G‖` over accepted labels (appendix C.3; a label is one corrective "
+             "action, not every one). Returns: mean over seeds with observation / action perturbation at the largest "
+             "level. Certificate: share of labels whose error under the true dynamics is within their Theorem 4.2/4.3 "
+             "bound.", "",
+             "| task | method | label-action error | return, observation σ | return, action σ | labels within bound |",
+             "|---|---|---|---|---|---|"]
+    for r in rows.values():
+        rob = r["robustness"]
+        top = rob["perturbation"]["levels"][-1]
+        within = r["labels"].get("certificate_within_bound_fraction")
+        for method in METHODS:
+            if method not in rob["perturbation"]:
+                continue
+            err = (rob["label_action_error"] or {}).get(method)
+            sweep = rob["perturbation"][method]
+            lines.append(f"| {r['task']} | {NAMES[method]} | {'–' if err is None else f'{err:.3g}'} | "
+                         f"{sweep['observation_return_mean'][-1]:.0f} (σ={top:g}) | {sweep['action_return_mean'][-1]:.0f} (σ={top:g}) | "
+                         f"{_pct(within) if method == 'ccil' and within is not None else '–'} |")
+    return lines
+
+
+def plot_robustness(results: dict[str, dict], path: Path) -> bool:
+    """Per task: mean return against the perturbation size, for observation and action perturbations."""
+    rows = [r for r in results.values() if r.get("robustness")]
+    if not rows:
+        return False
+    fig, axes = plt.subplots(2, len(rows), figsize=(3.8 * len(rows), 5.6), squeeze=False)
+    for col, r in enumerate(rows):
+        pert = r["robustness"]["perturbation"]
+        for row, kind in enumerate(("observation", "action")):
+            ax = axes[row][col]
+            for i, method in enumerate(m for m in METHODS if m in pert):
+                ax.plot(pert["levels"], pert[method][f"{kind}_return_mean"], marker="o", color=f"C{i}", label=NAMES[method])
+            ax.set_title(f"{r['task']}: {kind} perturbation", fontsize=9)
+            ax.set_xlabel("σ")
+            ax.set_ylabel("return per episode")
+        axes[0][col].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100, metadata=PNG_METADATA)
+    plt.close(fig)
+    return True
+
+
 def diagnostics_table(directory: Path) -> list[str]:
     files = sorted((directory / "diagnostics").glob("*.json"))
     if not files:
@@ -300,6 +348,9 @@ def full_report(results: dict[str, dict], directory: Path, has_normalised: bool)
     diagnostics = diagnostics_table(directory)
     if diagnostics:
         lines += ["## Label coverage", "", *diagnostics, ""]
+    robustness = robustness_table(results)
+    if robustness:
+        lines += ["## Robustness", "", *robustness, "", "![robustness](robustness.png)", ""]
     lines += ["## Provenance", "", "Each results file holds its resolved config, budget, seeds, package versions "
               "and machine.", "", *provenance(results), ""]
     return "\n".join(lines)
@@ -335,6 +386,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     plot_returns(results, args.results / "returns.png")
     has_normalised = plot_normalised(results, args.results, args.results / "normalized.png")
+    plot_robustness(results, args.results / "robustness.png")
     (args.results / "README.md").write_text(full_report(results, args.results, has_normalised))
     if str(args.readme) != "none":
         update_readme(args.readme, "results", readme_section(results, args.results, has_normalised))

@@ -79,3 +79,24 @@ def test_random_reference_policy_stays_in_the_box_and_is_seeded():
     b = UniformActions(low, high, seed=3)(torch.zeros(1000, 5))
     assert torch.equal(a, b) and a.shape == (1000, 2)
     assert (a >= low).all() and (a <= high).all() and a[:, 1].max() > 2.5
+
+
+def test_robustness_figures_get_a_table_and_a_plot(workspace, tmp_path):
+    """A results file carrying robustness figures (as written with robustness.enabled=true) is reported."""
+    results, readme = workspace
+    name = "pendulum_cont"
+    r = json.loads((results / f"{name}.json").read_text())
+    levels = [0.0, 0.1]
+    r["robustness"] = {
+        "label_action_error": {m: 0.1 * (i + 1) for i, m in enumerate(r["methods"])},
+        "label_action_error_caveat": "one corrective action per state",
+        "perturbation": {"levels": levels, **{m: {"observation_return_mean": [-100.0, -300.0], "action_return_mean": [-100.0, -200.0],
+                                                  "observation_success_rate": [1.0, 0.5], "action_success_rate": [1.0, 0.7]}
+                                              for m in r["methods"]}},
+    }
+    r["labels"]["certificate_within_bound_fraction"] = 0.97
+    (results / f"{name}.json").write_text(json.dumps(r))
+    assert report.main([str(results), "--readme", "none"]) == 0
+    text = (results / "README.md").read_text()
+    assert "## Robustness" in text and "| pendulum_cont | CCIL | 0.3 | -300 (σ=0.1) | -200 (σ=0.1) | 97% |" in text
+    assert (results / "robustness.png").stat().st_size > 0
