@@ -235,11 +235,15 @@ def generate_labels(
         "oracle_label_error_mean": None,
         "oracle_label_error_quantiles": None,
     }
-    if task.true_dynamics is not None and accepted.any():
-        oracle = oracle_label_error(labels[accepted], task.true_dynamics)
-        qs = torch.tensor([0.5, 0.9, 0.99, 1.0])
-        stats["oracle_label_error_mean"] = float(oracle.mean())
-        stats["oracle_label_error_quantiles"] = dict(zip(["p50", "p90", "p99", "max"], oracle.quantile(qs).tolist()))
+    truth = task.true_dynamics or task.oracle_dynamics
+    if truth is not None and accepted.any():
+        oracle = oracle_label_error(labels[accepted], truth)
+        oracle = oracle[torch.isfinite(oracle)]  # the oracle may not determine every row (clipped observations)
+        stats["oracle_labels"] = int(oracle.numel())
+        if oracle.numel():
+            qs = torch.tensor([0.5, 0.9, 0.99, 1.0])
+            stats["oracle_label_error_mean"] = float(oracle.mean())
+            stats["oracle_label_error_quantiles"] = dict(zip(["p50", "p90", "p99", "max"], oracle.quantile(qs).tolist()))
     return labels, stats
 
 

@@ -24,7 +24,9 @@ class TaskSpec:
         successful_demos_only: discard demonstration episodes that fail ``success_fn`` and roll more.
         animate: draws one episode's observations to a file (``video=true``); None: no animation.
         true_dynamics: exact one-step map ``(obs, action) -> next_obs`` where the project owns the
-            simulator, else None.
+            simulator (torch, differentiable), else None.
+        oracle_dynamics: the simulator's next observation where it is reachable but not differentiable
+            (MuJoCo reset to the state); used for oracle label errors only. NaN rows: not determined.
     """
 
     name: str
@@ -41,3 +43,4 @@ class TaskSpec:
     description: str = ""
     successful_demos_only: bool = False  # keep only expert episodes that meet success_fn (MetaWorld)
     animate: Callable[[torch.Tensor, Path], Path] | None = None  # observations [T, obs_dim] -> an animation file
+    oracle_dynamics: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None

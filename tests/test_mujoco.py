@@ -13,7 +13,7 @@ from torchrl.envs.utils import check_env_specs
 
 from ccil_rl.data.demos import load_demonstrations, validate_demonstrations
 from ccil_rl.datasets import PAPER_DATA, paper_data_path
-from ccil_rl.envs.mujoco import make_mujoco_env
+from ccil_rl.envs.mujoco import GYM_IDS, make_mujoco_env
 from ccil_rl.errors import ConfigError, DataError
 from ccil_rl.experts import sac
 from ccil_rl.pipeline import prepare_demonstrations
@@ -124,3 +124,45 @@ def test_sac_training_resumes_from_its_checkpoint(tmp_path):
     assert info["env_steps"] == 400 and info["hidden"] == [32, 32]
     third = subprocess.run(common, capture_output=True, text=True, check=True)
     assert "already trained for 600 steps" in third.stdout
+
+
+@pytest.mark.parametrize("task", ["hopper", "halfcheetah", "ant", "walker2d"])
+def test_the_oracle_reproduces_the_simulators_next_observation(task):
+    """Resetting MuJoCo to an observation and stepping it gives the env's own next observation; rows whose
+    observed velocities sit at the clip are reported as unknown (NaN), never as a wrong state."""
+    import gymnasium as gym
+    import numpy as np
+
+    env = gym.make(GYM_IDS[task])
+    obs, _ = env.reset(seed=3)
+    oracle = get_task(task).oracle_dynamics
+    rng = np.random.default_rng(0)
+    known = 0
+    for _ in range(15):
+        action = (0.3 * rng.uniform(-1, 1, env.action_space.shape)).astype(np.float32)
+        nxt, _, terminated, _, _ = env.step(action)
+        pred = oracle(torch.tensor(obs), torch.tensor(action)).numpy()
+        if np.isfinite(pred).all():
+            known += 1
+            np.testing.assert_allclose(pred, nxt, atol=1e-5)
+        else:
+            assert np.isnan(pred).all() and np.abs(obs[-env.unwrapped.model.nv:]).max() >= 10 - 1e-6
+        obs = nxt
+        if terminated:
+            break
+    assert known > 0
+
+
+def test_labels_of_a_mujoco_task_get_oracle_errors_from_the_simulator():
+    from ccil_rl.modules.dynamics import ResidualDynamics
+    from ccil_rl.pipeline import generate_labels
+
+    task = get_task("hopper")
+    demos = load_demonstrations(paper_data_path("hopper"))[:300]
+    model = ResidualDynamics(11, 3, hidden=(32,)).fit_normalization(demos)
+    lcfg = OmegaConf.create({"dynamics": "learned", "mode": "backtrack", "solver": "explicit", "num_draws": 1,
+                             "action_noise": 0.0, "tolerance": 1e-5, "max_iterations": 10, "max_distance": None,
+                             "error_quantile": None})
+    _, stats = generate_labels(demos, lcfg, task, model=model, seed=0)
+    assert 0 < stats["oracle_labels"] <= stats["accepted"]
+    assert stats["oracle_label_error_mean"] > 0 and stats["oracle_label_error_quantiles"]["max"] >= stats["oracle_label_error_mean"]

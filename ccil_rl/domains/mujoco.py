@@ -1,7 +1,7 @@
 """The MuJoCo locomotion tasks (gymnasium v5): Hopper, HalfCheetah, Ant, Walker2d with SAC experts.
 
-Demonstration counts follow appendix Table 3. There is no success metric (the paper reports returns) and no
-true dynamics (the simulator is MuJoCo's). ``data=d4rl_paper`` trains on the paper's own D4RL data instead
+Demonstration counts follow appendix Table 3. There is no success metric (the paper reports returns); the
+truth for oracle label errors comes from MuJoCo itself, reset to each generated state (``MujocoOracle``). ``data=d4rl_paper`` trains on the paper's own D4RL data instead
 of demonstrations from our experts (Hopper and Walker2d).
 """
 from __future__ import annotations
@@ -11,7 +11,7 @@ from functools import partial
 import torch
 from torchrl.envs import EnvBase
 
-from ccil_rl.envs.mujoco import DIMS, EPISODE_STEPS, GYM_IDS, make_mujoco_env
+from ccil_rl.envs.mujoco import DIMS, EPISODE_STEPS, GYM_IDS, MujocoOracle, make_mujoco_env
 from ccil_rl.experts.sac import load_sac_expert
 from ccil_rl.task_spec import TaskSpec
 
@@ -23,6 +23,18 @@ def _env_factory(task: str):
         return make_mujoco_env(task, num_envs, seed)
 
     return make_env
+
+
+def _oracle_factory(task: str):
+    """The oracle, built on first use (building a MuJoCo env at import time would slow every import)."""
+    oracle: list[MujocoOracle] = []
+
+    def next_state(observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        if not oracle:
+            oracle.append(MujocoOracle(task))
+        return oracle[0](observation, action)
+
+    return next_state
 
 
 def _mujoco_task(task: str) -> TaskSpec:
@@ -39,6 +51,7 @@ def _mujoco_task(task: str) -> TaskSpec:
         action_high=torch.ones(action_dim),
         success_fn=None,
         true_dynamics=None,
+        oracle_dynamics=_oracle_factory(task),
         description=f"{GYM_IDS[task]} locomotion, SAC expert",
     )
 

@@ -7,6 +7,8 @@ Observations are float32 and only ``observation`` is kept (the envs' info entrie
 from __future__ import annotations
 
 import gymnasium as gym
+import numpy as np
+import torch
 from torchrl.envs import DoubleToFloat, EnvBase, SelectTransform, TransformedEnv
 
 from ccil_rl.errors import ConfigError
@@ -48,3 +50,42 @@ def make_mujoco_env(task: str, num_envs: int = 1, seed: int = 0) -> EnvBase:
     env = GymWrapper(vector)
     env.set_seed(seed)
     return TransformedEnv(env, DoubleToFloat()).append_transform(SelectTransform("observation"))
+
+
+class MujocoOracle:
+    """The simulator's own next observation from any observation: ``(obs, action) -> next_obs``.
+
+    The v5 observations hold ``qpos`` without the torso's x (and, for Ant, y) position, then ``qvel``; the
+    omitted positions do not change the dynamics, so setting the simulator to ``(0, obs)`` and stepping it
+    gives the true next observation. Hopper and Walker2d clip the observed velocities to ±10: a row with a
+    velocity at the clip does not determine the state, and its next observation is NaN (unknown). One row at
+    a time on one env (no gradients): used for oracle label errors, where the learned model is checked
+    against the truth at generated states.
+    """
+
+    VELOCITY_CLIP = {"hopper": 10.0, "walker2d": 10.0}
+
+    def __init__(self, task: str) -> None:
+        if task not in GYM_IDS:
+            raise ConfigError(f"mujoco task '{task}' unknown; known: {', '.join(GYM_IDS)}")
+        self.env = gym.make(GYM_IDS[task]).unwrapped
+        self.env.reset(seed=0)
+        model = self.env.model
+        self.nq, self.nv = model.nq, model.nv
+        # positions left out of the observation (Ant's also holds contact forces after qpos and qvel)
+        self.hidden = 2 if task == "ant" else self.nq + self.nv - self.env.observation_space.shape[0]
+        self.velocity_clip = self.VELOCITY_CLIP.get(task)
+
+    def __call__(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        obs = observation.detach().double().cpu().numpy().reshape(-1, observation.shape[-1])
+        act = action.detach().cpu().numpy().reshape(-1, action.shape[-1])
+        visible = self.nq - self.hidden
+        out = np.empty((obs.shape[0], self.env.observation_space.shape[0]), dtype=np.float32)
+        for i in range(obs.shape[0]):
+            qvel = obs[i, visible:visible + self.nv]
+            if self.velocity_clip is not None and np.abs(qvel).max() >= self.velocity_clip - 1e-6:
+                out[i] = np.nan
+                continue
+            self.env.set_state(np.concatenate((np.zeros(self.hidden), obs[i, :visible])), qvel)
+            out[i] = self.env.step(act[i])[0]
+        return torch.from_numpy(out).reshape(*observation.shape[:-1], -1)
