@@ -122,6 +122,7 @@ class BudgetConfig:
 class RobustnessConfig:
     enabled: bool = False  # label-action error, perturbation sweep and label certificates (ccil_rl.robustness)
     levels: list[float] = field(default_factory=lambda: [0.0, 0.01, 0.03, 0.1])  # perturbation sizes σ in [0, 1]
+    kick_levels: list[float] = field(default_factory=lambda: [0.0, 0.3, 1.0, 3.0])  # velocity impulses, raw units
     episodes: int = 20  # evaluation episodes per level, on the evaluation seeds
 
 
@@ -223,5 +224,7 @@ def validate_config(cfg: Any) -> None:
     rob = cfg.robustness
     _check(len(rob.levels) > 0 and all(0.0 <= level <= 1.0 for level in rob.levels), "robustness.levels",
            "a non-empty list of perturbation sizes in [0, 1]", list(rob.levels))
+    _check(len(rob.kick_levels) > 0 and all(level >= 0 for level in rob.kick_levels), "robustness.kick_levels",
+           "a non-empty list of non-negative impulse sizes", list(rob.kick_levels))
     _check(rob.episodes >= 1, "robustness.episodes", "a positive number of episodes", rob.episodes)
     _check(cfg.checkpoint_every >= 1, "checkpoint_every", "a positive number of optimiser steps", cfg.checkpoint_every)

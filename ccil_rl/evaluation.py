@@ -1,12 +1,12 @@
 """Batched, seeded evaluation: all episodes of a seed run in one batched env, one policy call per step."""
 from __future__ import annotations
 
-from typing import Callable
+from typing import Callable, Sequence
 
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
-from torchrl.envs import EnvBase, TransformedEnv
+from torchrl.envs import EnvBase, Transform, TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from ccil_rl.transforms import EvalPerturbation
@@ -31,12 +31,18 @@ def evaluate_policy(
     success_fn: Callable[[TensorDictBase], torch.Tensor] | None = None,
     observation_noise: float = 0.0,
     action_noise: float = 0.0,
+    transforms: Sequence[Transform] = (),
 ) -> dict:
     """Run ``episodes`` episodes of ``policy`` in ``make_env(episodes, seed)``; return per-episode figures.
 
-    Observation/action noise wrap the env in :class:`EvalPerturbation` (the release's noisy evaluation).
+    Observation/action noise wrap the env in :class:`EvalPerturbation` (the release's noisy evaluation);
+    ``transforms`` are appended after it (e.g. a :class:`~ccil_rl.transforms.StateKick`).
     """
     env = make_env(episodes, seed)
+    if transforms:
+        env = TransformedEnv(env)
+        for transform in transforms:
+            env.append_transform(transform)
     if observation_noise or action_noise:
         spec = env.action_spec
         env = TransformedEnv(

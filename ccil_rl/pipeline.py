@@ -60,7 +60,7 @@ from ccil_rl.data.loaders import load_d4rl, load_minari, load_release_pickle
 from ccil_rl.datasets import paper_data_path
 from ccil_rl.tasks import TASKS, TaskSpec, get_task
 from ccil_rl.training import STEPS_PER_ITERATION, make_offline_trainer
-from ccil_rl.transforms import StateNoise
+from ccil_rl.transforms import StateKick, StateNoise
 
 RESULTS_VERSION = 1
 # config fields that do not change results
@@ -423,12 +423,20 @@ def robustness_figures(
     """Per method: the label-action error on the accepted labels and the return under growing perturbations."""
     rcfg = cfg.robustness
 
+    steps = episode_steps(cfg, task)
+    levels = {"observation": list(rcfg.levels), "action": list(rcfg.levels)}
+    if task.kick_velocity is not None:
+        levels["kick"] = list(rcfg.kick_levels)
+
+    def evaluate(policy, kind: str, size: float) -> dict:
+        kick = (StateKick(size, max(1, steps // 2), task.kick_velocity, seed=eval_seed),) if kind == "kick" else ()
+        return evaluate_policy(
+            task.make_env, policy, episodes=rcfg.episodes, max_steps=steps, seed=eval_seed, success_fn=task.success_fn,
+            observation_noise=size if kind == "observation" else 0.0, action_noise=size if kind == "action" else 0.0,
+            transforms=kick)
+
     def sweep(policy) -> dict:
-        return perturbation_sweep(
-            lambda obs_noise, act_noise: evaluate_policy(
-                task.make_env, policy, episodes=rcfg.episodes, max_steps=episode_steps(cfg, task), seed=eval_seed,
-                success_fn=task.success_fn, observation_noise=obs_noise, action_noise=act_noise),
-            list(rcfg.levels))
+        return perturbation_sweep(lambda kind, size: evaluate(policy, kind, size), levels)
 
     return {
         "label_action_error": ({m: label_action_error(p, labels) for m, p in policies.items()}
@@ -652,12 +660,12 @@ def aggregate_robustness(per_seed: list[dict]) -> dict | None:
     out: dict[str, Any] = {"label_action_error": None, "label_action_error_caveat": rows[0]["label_action_error_caveat"]}
     if rows[0]["label_action_error"] is not None:
         out["label_action_error"] = {m: _mean([r["label_action_error"][m]["mean"] for r in rows]) for m in methods}
-    levels = rows[0]["perturbation"][methods[0]]["levels"]
-    out["perturbation"] = {"levels": levels, **{
-        m: {key: [float(sum(col) / len(col)) if None not in col else None
-                  for col in zip(*(r["perturbation"][m][key] for r in rows))]
-            for key in ("observation_return_mean", "action_return_mean", "observation_success_rate", "action_success_rate")}
-        for m in methods}}
+    first = rows[0]["perturbation"][methods[0]]
+    out["perturbation"] = {m: {key: (values if key.endswith("_levels") else
+                                     [float(sum(col) / len(col)) if None not in col else None
+                                      for col in zip(*(r["perturbation"][m][key] for r in rows))])
+                               for key, values in first.items()}
+                           for m in methods}
     out["per_seed"] = [{"seed": r["seed"], **r["robustness"]} for r in per_seed if r.get("robustness")]
     return out
 

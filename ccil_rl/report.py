@@ -184,46 +184,51 @@ def label_table(results: dict[str, dict]) -> list[str]:
     return lines
 
 
+KINDS = ("observation", "action", "kick")
+
+
 def robustness_table(results: dict[str, dict]) -> list[str]:
-    """Label-action error per method, returns at the largest perturbation, and the label certificates."""
+    """Label-action error per method, returns at the largest perturbations, and the label certificates."""
     rows = {name: r for name, r in results.items() if r.get("robustness")}
     if not rows:
         return []
     lines = ["Label-action error: mean `‖π(s^G) − a^G‖` over accepted labels (appendix C.3; a label is one corrective "
-             "action, not every one). Returns: mean over seeds with observation / action perturbation at the largest "
-             "level. Certificate: share of labels whose error under the true dynamics is within their Theorem 4.2/4.3 "
-             "bound.", "",
-             "| task | method | label-action error | return, observation σ | return, action σ | labels within bound |",
-             "|---|---|---|---|---|---|"]
+             "action, not every one). Returns: mean over seeds under the largest observation perturbation, action "
+             "perturbation and mid-episode velocity kick. Certificate: share of labels whose error under the true "
+             "dynamics is within their Theorem 4.2/4.3 bound.", "",
+             "| task | method | label-action error | return, observation σ | return, action σ | return, kick | labels within bound |",
+             "|---|---|---|---|---|---|---|"]
     for r in rows.values():
         rob = r["robustness"]
-        top = rob["perturbation"]["levels"][-1]
         within = r["labels"].get("certificate_within_bound_fraction")
         for method in METHODS:
             if method not in rob["perturbation"]:
                 continue
             err = (rob["label_action_error"] or {}).get(method)
             sweep = rob["perturbation"][method]
-            lines.append(f"| {r['task']} | {NAMES[method]} | {'–' if err is None else f'{err:.3g}'} | "
-                         f"{sweep['observation_return_mean'][-1]:.0f} (σ={top:g}) | {sweep['action_return_mean'][-1]:.0f} (σ={top:g}) | "
+            cells = [f"{sweep[f'{kind}_return_mean'][-1]:.0f} ({sweep[f'{kind}_levels'][-1]:g})"
+                     if f"{kind}_levels" in sweep else "–" for kind in KINDS]
+            lines.append(f"| {r['task']} | {NAMES[method]} | {'–' if err is None else f'{err:.3g}'} | {' | '.join(cells)} | "
                          f"{_pct(within) if method == 'ccil' and within is not None else '–'} |")
     return lines
 
 
 def plot_robustness(results: dict[str, dict], path: Path) -> bool:
-    """Per task: mean return against the perturbation size, for observation and action perturbations."""
+    """Per task: mean return against the size of each kind of perturbation (one row per kind)."""
     rows = [r for r in results.values() if r.get("robustness")]
     if not rows:
         return False
-    fig, axes = plt.subplots(2, len(rows), figsize=(3.8 * len(rows), 5.6), squeeze=False)
+    fig, axes = plt.subplots(len(KINDS), len(rows), figsize=(3.8 * len(rows), 2.8 * len(KINDS)), squeeze=False)
     for col, r in enumerate(rows):
         pert = r["robustness"]["perturbation"]
-        for row, kind in enumerate(("observation", "action")):
+        for row, kind in enumerate(KINDS):
             ax = axes[row][col]
             for i, method in enumerate(m for m in METHODS if m in pert):
-                ax.plot(pert["levels"], pert[method][f"{kind}_return_mean"], marker="o", color=f"C{i}", label=NAMES[method])
-            ax.set_title(f"{r['task']}: {kind} perturbation", fontsize=9)
-            ax.set_xlabel("σ")
+                if f"{kind}_levels" in pert[method]:
+                    ax.plot(pert[method][f"{kind}_levels"], pert[method][f"{kind}_return_mean"], marker="o",
+                            color=f"C{i}", label=NAMES[method])
+            ax.set_title(f"{r['task']}: {kind}", fontsize=9)
+            ax.set_xlabel("velocity impulse" if kind == "kick" else "σ")
             ax.set_ylabel("return per episode")
         axes[0][col].legend(fontsize=8)
     fig.tight_layout()

@@ -4,7 +4,8 @@
   the generated states. A label is *one* corrective action per generated state, not every one, so a large
   discrepancy does not prove a policy wrong; it measures agreement with CCIL's corrections.
 - :func:`perturbation_sweep`: mean return under growing observation and action perturbations (the release's
-  mixing perturbation, :class:`~ccil_rl.transforms.EvalPerturbation`).
+  mixing perturbation, :class:`~ccil_rl.transforms.EvalPerturbation`) and growing mid-episode velocity kicks
+  (:class:`~ccil_rl.transforms.StateKick`).
 - :func:`label_certificates` (Theorems 4.2 and 4.3): for each accepted label, the theorem's bound on the model's
   error at that label, computed from local figures at its expert point, checked against the error measured
   with the task's true dynamics. The Lipschitz constants are power-iteration estimates at the expert point,
@@ -48,16 +49,16 @@ def label_action_error(policy: TensorDictModuleBase, labels: TensorDictBase) -> 
     return {"labels": int(accepted.shape[0]), **_distribution((out["action"] - accepted["action"]).norm(dim=-1))}
 
 
-def perturbation_sweep(
-    evaluate: Callable[[float, float], dict], levels: list[float]
-) -> dict:
-    """Mean return (and success rate) at each perturbation level, for observations and actions separately.
+def perturbation_sweep(evaluate: Callable[[str, float], dict], levels: dict[str, list[float]]) -> dict:
+    """Mean return (and success rate) at each level of each kind of perturbation, one kind at a time.
 
-    ``evaluate(observation_noise, action_noise)`` evaluates the policy once with those perturbations.
+    ``levels`` maps a kind (``observation``, ``action``, ``kick``) to its sizes; ``evaluate(kind, size)``
+    evaluates the policy once under that perturbation.
     """
-    sweep: dict = {"levels": list(levels)}
-    for kind in ("observation", "action"):
-        rows = [evaluate(level, 0.0) if kind == "observation" else evaluate(0.0, level) for level in levels]
+    sweep: dict = {}
+    for kind, sizes in levels.items():
+        rows = [evaluate(kind, size) for size in sizes]
+        sweep[f"{kind}_levels"] = list(sizes)
         sweep[f"{kind}_return_mean"] = [r["return_mean"] for r in rows]
         sweep[f"{kind}_success_rate"] = [r["success_rate"] for r in rows]
     return sweep

@@ -27,6 +27,8 @@ class TaskSpec:
             simulator (torch, differentiable), else None.
         oracle_dynamics: the simulator's next observation where it is reachable but not differentiable
             (MuJoCo reset to the state); used for oracle label errors only. NaN rows: not determined.
+        kick_velocity: where a mid-episode impulse goes (:class:`~ccil_rl.transforms.StateKick`): indices of
+            velocities in the env's ``state`` entry, or ``"qvel"`` for gymnasium MuJoCo envs.
     """
 
     name: str
@@ -44,3 +46,4 @@ class TaskSpec:
     successful_demos_only: bool = False  # keep only expert episodes that meet success_fn (MetaWorld)
     animate: Callable[[torch.Tensor, Path], Path] | None = None  # observations [T, obs_dim] -> an animation file
     oracle_dynamics: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None
+    kick_velocity: tuple[int, ...] | str | None = None

@@ -1,4 +1,5 @@
-"""TorchRL transforms: ``StateNoise`` (the NoiseBC baseline) and ``EvalPerturbation`` (noisy evaluation)."""
+"""TorchRL transforms: ``StateNoise`` (the NoiseBC baseline), ``EvalPerturbation`` (noisy evaluation) and
+``StateKick`` (a mid-episode impulse, for robustness sweeps)."""
 from __future__ import annotations
 
 from typing import Sequence
@@ -98,3 +99,41 @@ class EvalPerturbation(Transform):
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         return self._call(tensordict_reset)
+
+
+class StateKick(Transform):
+    """A velocity impulse once per episode: after step ``at_step``, ``σ·N(0, I)`` is added to the velocities.
+
+    ``velocity`` names them: indices into the env's ``state`` entry (the project's own simulators, whose state
+    travels in the TensorDict), or ``"qvel"`` for gymnasium MuJoCo envs, whose ``data.qvel`` is kicked in every
+    sub-env. The policy sees the kick in the observation of the following step.
+    """
+
+    def __init__(self, magnitude: float, at_step: int, velocity: Sequence[int] | str, *, seed: int = 0) -> None:
+        if magnitude < 0 or at_step < 1:
+            raise ValueError("a kick needs a non-negative magnitude and at_step >= 1")
+        super().__init__()
+        self.magnitude, self.at_step = float(magnitude), int(at_step)
+        self.velocity = velocity if isinstance(velocity, str) else list(velocity)
+        self.generator = torch.Generator().manual_seed(seed)
+        self.steps = 0
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        self.steps = 0
+        return tensordict_reset
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        self.steps += 1
+        if self.steps != self.at_step or self.magnitude == 0:
+            return next_tensordict
+        if self.velocity == "qvel":
+            for sub_env in self.parent.base_env._env.envs:
+                qvel = sub_env.unwrapped.data.qvel
+                kick = torch.randn(qvel.shape, generator=self.generator, dtype=torch.float64).numpy()
+                qvel += self.magnitude * kick
+            return next_tensordict
+        state = next_tensordict.get("state").clone()
+        rows = state[..., self.velocity]
+        state[..., self.velocity] = rows + self.magnitude * torch.randn(rows.shape, generator=self.generator, dtype=rows.dtype)
+        next_tensordict.set("state", state)
+        return next_tensordict

@@ -86,17 +86,17 @@ def test_robustness_figures_get_a_table_and_a_plot(workspace, tmp_path):
     results, readme = workspace
     name = "pendulum_cont"
     r = json.loads((results / f"{name}.json").read_text())
-    levels = [0.0, 0.1]
+    sweep = {"observation_levels": [0.0, 0.1], "observation_return_mean": [-100.0, -300.0], "observation_success_rate": [1.0, 0.5],
+             "action_levels": [0.0, 0.1], "action_return_mean": [-100.0, -200.0], "action_success_rate": [1.0, 0.7],
+             "kick_levels": [0.0, 3.0], "kick_return_mean": [-100.0, -900.0], "kick_success_rate": [1.0, 0.2]}
     r["robustness"] = {
         "label_action_error": {m: 0.1 * (i + 1) for i, m in enumerate(r["methods"])},
         "label_action_error_caveat": "one corrective action per state",
-        "perturbation": {"levels": levels, **{m: {"observation_return_mean": [-100.0, -300.0], "action_return_mean": [-100.0, -200.0],
-                                                  "observation_success_rate": [1.0, 0.5], "action_success_rate": [1.0, 0.7]}
-                                              for m in r["methods"]}},
+        "perturbation": {m: dict(sweep) for m in r["methods"]},
     }
     r["labels"]["certificate_within_bound_fraction"] = 0.97
     (results / f"{name}.json").write_text(json.dumps(r))
     assert report.main([str(results), "--readme", "none"]) == 0
     text = (results / "README.md").read_text()
-    assert "## Robustness" in text and "| pendulum_cont | CCIL | 0.3 | -300 (σ=0.1) | -200 (σ=0.1) | 97% |" in text
+    assert "## Robustness" in text and "| pendulum_cont | CCIL | 0.3 | -300 (0.1) | -200 (0.1) | -900 (3) | 97% |" in text
     assert (results / "robustness.png").stat().st_size > 0

@@ -40,13 +40,15 @@ def test_label_action_error_is_the_distance_to_the_label_actions_on_accepted_lab
 def test_the_perturbation_sweep_varies_one_kind_at_a_time():
     calls = []
 
-    def evaluate(obs_noise, act_noise):
-        calls.append((obs_noise, act_noise))
-        return {"return_mean": -(obs_noise + 10 * act_noise), "success_rate": None}
+    def evaluate(kind, size):
+        calls.append((kind, size))
+        return {"return_mean": -size, "success_rate": None}
 
-    sweep = perturbation_sweep(evaluate, [0.0, 0.1])
-    assert calls == [(0.0, 0.0), (0.1, 0.0), (0.0, 0.0), (0.0, 0.1)]
-    assert sweep["observation_return_mean"] == [0.0, -0.1] and sweep["action_return_mean"] == [0.0, -1.0]
+    sweep = perturbation_sweep(evaluate, {"observation": [0.0, 0.1], "kick": [1.0]})
+    assert calls == [("observation", 0.0), ("observation", 0.1), ("kick", 1.0)]
+    assert sweep == {"observation_levels": [0.0, 0.1], "observation_return_mean": [0.0, -0.1],
+                     "observation_success_rate": [None, None],
+                     "kick_levels": [1.0], "kick_return_mean": [-1.0], "kick_success_rate": [None]}
 
 
 @pytest.fixture(scope="module")
@@ -95,7 +97,29 @@ def test_robustness_lands_in_results_json(tmp_path):
     rob = results["robustness"]
     assert set(rob["label_action_error"]) == {"bc", "noisebc", "ccil"}
     assert all(value >= 0 for value in rob["label_action_error"].values())
-    assert rob["perturbation"]["levels"] == [0.0, 0.1]
-    assert len(rob["perturbation"]["ccil"]["action_return_mean"]) == 2
+    ccil = rob["perturbation"]["ccil"]
+    assert ccil["observation_levels"] == ccil["action_levels"] == [0.0, 0.1]
+    assert len(ccil["action_return_mean"]) == 2 and len(ccil["kick_return_mean"]) == len(ccil["kick_levels"]) == 4
     assert 0.0 <= results["labels"]["certificate_within_bound_fraction"] <= 1.0
     assert results["labels"]["per_seed"][0]["certificate"]["theorem"] == "4.3"
+
+
+@pytest.mark.parametrize("task_name", ["pendulum_cont", "hopper"])
+def test_a_kick_changes_the_trajectory_from_its_step_on_and_not_before(task_name):
+    from torchrl.envs import TransformedEnv
+
+    from ccil_rl.tasks import get_task
+    from ccil_rl.transforms import StateKick
+
+    task = get_task(task_name)
+    zero = _policy(lambda o: torch.zeros(*o.shape[:-1], task.action_dim))
+
+    def rollout(magnitude):
+        env = TransformedEnv(task.make_env(2, 5), StateKick(magnitude, 4, task.kick_velocity, seed=1))
+        return env.rollout(8, zero, break_when_any_done=False)["next", "observation"]
+
+    calm, kicked = rollout(0.0), rollout(1.0)
+    if task_name == "pendulum_cont":  # the kicked state is this step's next state
+        assert torch.equal(calm[:, :3], kicked[:, :3]) and not torch.allclose(calm[:, 4:], kicked[:, 4:])
+    else:  # MuJoCo is kicked after this step's observation was read: the next step shows it
+        assert torch.equal(calm[:, :4], kicked[:, :4]) and not torch.allclose(calm[:, 4:], kicked[:, 4:])

@@ -70,6 +70,7 @@ def _drone_task(name: str, course: str, tolerance: float, num_demos: int, descri
         action_high=torch.ones(drone.ACTION_DIM),
         success_fn=partial(tracking_success, tolerance=tolerance, gate=drone.COURSES[course].gate),
         true_dynamics=drone.drone_step,
+        kick_velocity=(10, 11, 12),  # linear velocity
         description=description,
     )
 

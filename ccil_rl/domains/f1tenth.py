@@ -41,6 +41,7 @@ TASKS: dict[str, TaskSpec] = {
         action_high=torch.tensor([f1tenth.STEER_MAX, f1tenth.V_MAX]),
         success_fn=no_crash,
         true_dynamics=None,
+        kick_velocity=(3,),  # speed
         description=f"F1TENTH LiDAR racing on the {f1tenth.DEFAULT_TRACK} track, one pure-pursuit demonstration",
     ),
 }

@@ -58,6 +58,7 @@ def _metaworld_task(env_name: str) -> TaskSpec:
         action_high=torch.ones(mw.ACTION_DIM),
         success_fn=success_any_step,
         true_dynamics=None,
+        kick_velocity="qvel",
         description=f"MetaWorld {env_name} (MT1), scripted expert, 500-step episodes",
         successful_demos_only=True,
     )

@@ -52,6 +52,7 @@ def _mujoco_task(task: str) -> TaskSpec:
         success_fn=None,
         true_dynamics=None,
         oracle_dynamics=_oracle_factory(task),
+        kick_velocity="qvel",
         description=f"{GYM_IDS[task]} locomotion, SAC expert",
     )
 

@@ -37,6 +37,7 @@ def _pendulum_task(name: str, discontinuous: bool, num_demos: int, description: 
         true_dynamics=partial(pendulum.pendulum_step, wall_angle=wall),
         description=description,
         animate=animate_pendulum,
+        kick_velocity=(2,),  # θ̇
     )
 
 
