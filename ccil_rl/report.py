@@ -293,6 +293,9 @@ def plot_returns(results: dict[str, dict], path: Path) -> None:
     plt.close(fig)
 
 
+FLOOR = -1.0  # lowest normalised score the summary plot draws
+
+
 def plot_normalised(results: dict[str, dict], directory: Path, path: Path) -> bool:
     """Normalised score of each method per task (only tasks with a random reference and an expert score)."""
     rows = []
@@ -311,7 +314,12 @@ def plot_normalised(results: dict[str, dict], directory: Path, path: Path) -> bo
     for j, method in enumerate(METHODS):
         xs = [i + (j - 1) * width for i, (_, scores) in enumerate(rows) if scores[j] is not None]
         ys = [scores[j] for _, scores in rows if scores[j] is not None]
-        ax.bar(xs, ys, width=width, label=NAMES[method], color=f"C{j}", alpha=0.8)
+        # scores far below the random policy (unbounded costs) are drawn at the floor with their value written
+        ax.bar(xs, [max(y, FLOOR) for y in ys], width=width, label=NAMES[method], color=f"C{j}", alpha=0.8)
+        for x, y in zip(xs, ys):
+            if y < FLOOR:
+                ax.text(x, FLOOR + 0.05, f"{y:.3g}", rotation=90, ha="center", va="bottom", fontsize=7)
+    ax.set_ylim(FLOOR - 0.05, max(1.25, *(max(s for s in scores if s is not None) + 0.1 for _, scores in rows)))
     ax.axhline(1.0, color="gray", linestyle="--", linewidth=1)
     ax.axhline(0.0, color="black", linewidth=0.8)
     ax.set_xticks(range(len(rows)), [label for label, _ in rows], fontsize=8)
