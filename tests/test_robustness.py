@@ -123,3 +123,24 @@ def test_a_kick_changes_the_trajectory_from_its_step_on_and_not_before(task_name
         assert torch.equal(calm[:, :3], kicked[:, :3]) and not torch.allclose(calm[:, 4:], kicked[:, 4:])
     else:  # MuJoCo is kicked after this step's observation was read: the next step shows it
         assert torch.equal(calm[:, :4], kicked[:, :4]) and not torch.allclose(calm[:, 4:], kicked[:, 4:])
+
+
+def test_robustness_of_a_finished_run_from_its_saved_policies(tmp_path):
+    import subprocess
+    import sys
+
+    from conftest import REPO_ROOT
+
+    run_dir = tmp_path / "run"
+    proc, _ = run_cli("task=pendulum_cont", *COMMON, "seeds=[0]", run_dir=run_dir)
+    assert proc.returncode == 0, _describe(proc)
+    assert json.loads((run_dir / "results.json").read_text())["robustness"] is None
+    done = subprocess.run([sys.executable, str(REPO_ROOT / "scripts" / "robustness_of_run.py"), str(run_dir),
+                           "--results", str(run_dir / "results.json"), "--raw", str(run_dir / "seeds"), "--episodes", "2"],
+                          cwd=REPO_ROOT, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    results = json.loads((run_dir / "results.json").read_text())
+    assert set(results["robustness"]["label_action_error"]) == {"bc", "noisebc", "ccil"}
+    assert results["labels"]["per_seed"][0]["certificate"]["labels"] == results["labels"]["accepted"]
+    seed = json.loads((run_dir / "seeds" / "seed0.json").read_text())
+    assert seed["robustness"]["perturbation"]["bc"]["kick_levels"] == [0.0, 0.3, 1.0, 3.0]

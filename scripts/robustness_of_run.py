@@ -1,0 +1,104 @@
+"""Robustness figures for a finished run, from its saved policies and dynamics models (no training).
+
+``python scripts/robustness_of_run.py RUN_DIR --results results/<task>.json [--raw results/raw/<task>]``
+
+For every seed of the results file it loads the run's policies (``seed<N>_<method>.pt``) and dynamics model,
+regenerates the seed's labels (deterministic given the model and the seed) and checks that their counts and
+distances match the ones recorded when the run was made, then measures what ``robustness.enabled=true``
+measures during a run (``ccil_rl.robustness``: label-action error, perturbation and kick sweeps on the
+evaluation seeds, label certificates where the task has true dynamics). The figures are added to the per-seed
+files and to the aggregate results file; nothing else in them changes.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+from tqdm import tqdm
+
+from ccil_rl.artifacts import write_json
+from ccil_rl.config import Config
+from ccil_rl.data.demos import load_demonstrations
+from ccil_rl.modules.dynamics import ResidualDynamics
+from ccil_rl.modules.policy import make_bc_policy
+from ccil_rl.pipeline import aggregate_robustness, generate_labels, robustness_figures
+from ccil_rl.robustness import label_certificates
+from ccil_rl.tasks import get_task
+
+
+def load_policy(path: Path, cfg, task, observations: torch.Tensor) -> torch.nn.Module:
+    pcfg = cfg.policy
+    policy = make_bc_policy(task.obs_dim, task.action_dim, task.action_low, task.action_high, hidden=tuple(pcfg.hidden),
+                            activation=pcfg.activation, tanh_output=pcfg.tanh_output, observations=observations)
+    policy.load_state_dict(torch.load(path, weights_only=True))
+    return policy.eval()
+
+
+def check_labels(recorded: dict, regenerated: dict, seed: int) -> None:
+    """The regenerated labels must be the recorded ones: same counts, same mean distance."""
+    for key in ("generated", "accepted"):
+        if recorded[key] != regenerated[key]:
+            sys.exit(f"error: seed {seed}: {key} labels {regenerated[key]} differ from the recorded {recorded[key]}")
+    if not math.isclose(recorded["distance_mean"], regenerated["distance_mean"], rel_tol=1e-4):
+        sys.exit(f"error: seed {seed}: mean label distance {regenerated['distance_mean']} differs from the recorded "
+                 f"{recorded['distance_mean']}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--results", type=Path, required=True, help="the aggregate results file to extend")
+    parser.add_argument("--raw", type=Path, default=None, help="folder of its per-seed files (seed<N>.json)")
+    parser.add_argument("--episodes", type=int, default=None, help="episodes per level (default: the schema's)")
+    args = parser.parse_args()
+    results = json.loads(args.results.read_text())
+    cfg = OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.create(results["config"]))
+    cfg.robustness.enabled = True
+    if args.episodes is not None:
+        cfg.robustness.episodes = args.episodes
+    torch.set_num_threads(cfg.threads or torch.get_num_threads())
+    task = get_task(cfg.task.name)
+    demos = load_demonstrations(args.run_dir / "demos.npz")
+    per_seed = []
+    for seed in tqdm(results["seeds"], desc=f"robustness of {task.name}"):
+        seed_file = args.raw / f"seed{seed}.json" if args.raw else None
+        seed_result = json.loads(seed_file.read_text()) if seed_file else {"seed": seed}
+        policies = {m: load_policy(args.run_dir / f"seed{seed}_{m}.pt", cfg, task, demos["observation"])
+                    for m in results["methods"]}
+        labels, model, certificate = None, None, None
+        dynamics_file = args.run_dir / f"seed{seed}_dynamics.pt"
+        if dynamics_file.exists() and cfg.labels.dynamics == "learned":
+            state = torch.load(dynamics_file, weights_only=True)
+            model = ResidualDynamics(task.obs_dim, task.action_dim, tuple(cfg.dynamics.hidden), cfg.dynamics.activation)
+            model.load_state_dict(state)
+            model.requires_grad_(False)
+            labels, stats = generate_labels(demos, cfg.labels, task, model=model, seed=seed)
+            check_labels(results["labels"]["per_seed"][results["seeds"].index(seed)], stats, seed)
+            if task.true_dynamics is not None:
+                certificate = label_certificates(labels, demos, model, task.true_dynamics, mode=cfg.labels.mode,
+                                                 solver=cfg.labels.solver)
+        eval_seed = cfg.eval.seed_offset + seed
+        seed_result["robustness"] = robustness_figures(cfg, task, policies, labels, eval_seed)
+        if certificate is not None:
+            seed_result.setdefault("labels", {})["certificate"] = certificate
+            results["labels"]["per_seed"][results["seeds"].index(seed)]["certificate"] = certificate
+        if seed_file is not None:
+            write_json(seed_file, seed_result)
+        per_seed.append(seed_result)
+    results["robustness"] = aggregate_robustness(per_seed)
+    results["robustness"]["measured_after_the_run"] = "scripts/robustness_of_run.py on the run's saved policies and models"
+    certificates = [r["certificate"] for r in results["labels"]["per_seed"] if r.get("certificate")]
+    if certificates:
+        results["labels"]["certificate_within_bound_fraction"] = (
+            sum(c["within_bound_fraction"] for c in certificates) / len(certificates))
+    write_json(args.results, results)
+    print(f"robustness of {len(per_seed)} seeds -> {args.results}")
+
+
+if __name__ == "__main__":
+    main()
