@@ -131,4 +131,7 @@ CASES: dict[str, tuple[str, Callable[[Path], list[str]], str]] = {
     "d4rl_missing": ("a D4RL dataset neither cached nor reachable", _const("data=d4rl", "data.dataset_id=not-a-dataset-v0", "data.root=/nonexistent/d4rl"), "data.dataset_id"),
     "unwritable_run_dir": ("a run folder that cannot be created", _unwritable_dir, "hydra.run.dir"),
     "paper_data_other_task": ("data=d4rl_paper for a task without paper data", _const("data=d4rl_paper"), "data.source=d4rl_paper"),
+    "checkpoint_every_zero": ("checkpoints every 0 steps", _const("checkpoint_every=0"), "checkpoint_every"),
+    "perturbation_above_one": ("a perturbation size above 1", _const("robustness.levels=[0.1,1.5]"), "robustness.levels"),
+    "negative_kick": ("a negative kick size", _const("robustness.kick_levels=[-1.0]"), "robustness.kick_levels"),
 }
