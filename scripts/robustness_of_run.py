@@ -7,7 +7,8 @@ regenerates the seed's labels (deterministic given the model and the seed) and c
 distances match the ones recorded when the run was made, then measures what ``robustness.enabled=true``
 measures during a run (``ccil_rl.robustness``: label-action error, perturbation and kick sweeps on the
 evaluation seeds, label certificates where the task has true dynamics). The figures are added to the per-seed
-files and to the aggregate results file; nothing else in them changes.
+files and to the aggregate results file, all written at the end, so a seed whose labels do not match the
+recorded ones stops the script with nothing changed; nothing else in the files changes.
 """
 from __future__ import annotations
 
@@ -87,8 +88,6 @@ def main() -> None:
         if certificate is not None:
             seed_result.setdefault("labels", {})["certificate"] = certificate
             results["labels"]["per_seed"][results["seeds"].index(seed)]["certificate"] = certificate
-        if seed_file is not None:
-            write_json(seed_file, seed_result)
         per_seed.append(seed_result)
     results["robustness"] = aggregate_robustness(per_seed)
     results["robustness"]["measured_after_the_run"] = "scripts/robustness_of_run.py on the run's saved policies and models"
@@ -96,6 +95,9 @@ def main() -> None:
     if certificates:
         results["labels"]["certificate_within_bound_fraction"] = (
             sum(c["within_bound_fraction"] for c in certificates) / len(certificates))
+    if args.raw:  # written only once every seed has passed its label check
+        for seed_result in per_seed:
+            write_json(args.raw / f"seed{seed_result['seed']}.json", seed_result)
     write_json(args.results, results)
     print(f"robustness of {len(per_seed)} seeds -> {args.results}")
 
