@@ -137,17 +137,7 @@ def jacobian_spectral_norm(
     penalised; the power iterations themselves run without it. ``init`` gives the starting vectors.
     """
     v = init if init is not None else torch.randn(x.shape, generator=generator, dtype=x.dtype, device=x.device)
-    v = nn.functional.normalize(v, dim=-1)
     with torch.no_grad():
-        x0 = x.detach()
-        _, pullback = vjp(fn, x0)
-        for _ in range(iterations):
-            _, u = jvp(fn, (x0,), (v,))
-            (v,) = pullback(u)
-            v = nn.functional.normalize(v, dim=-1)
-    if differentiable:
-        _, jv = jvp(fn, (x,), (v,))
-    else:
-        with torch.no_grad():
-            _, jv = jvp(fn, (x.detach(),), (v,))
-    return jv.norm(dim=-1)
+        _, pullback = vjp(fn, x.detach())
+    products = (lambda t: jvp(fn, (x,), (t,))[1], lambda u: pullback(u)[0])
+    return power_iteration_norm(products, v, iterations=iterations, differentiable=differentiable)
