@@ -407,13 +407,29 @@ def run_seed(
     if cfg.robustness.enabled:
         say("measuring robustness")
         t = time.perf_counter()
-        result["robustness"] = robustness_figures(cfg, task, policies, labels, eval_seed)
-        if labels is not None and model is not None and task.true_dynamics is not None:
-            result["labels"]["certificate"] = label_certificates(
-                labels, demos, model, task.true_dynamics, mode=cfg.labels.mode, solver=cfg.labels.solver)
+        result["robustness"], certificate = measure_robustness(cfg, task, policies, labels, model, demos, eval_seed)
+        if certificate is not None:
+            result["labels"]["certificate"] = certificate
         timings["robustness"] += time.perf_counter() - t
     result["timings_s"] = dict(timings)
     return result
+
+
+def measure_robustness(
+    cfg: DictConfig, task: TaskSpec, policies: dict[str, torch.nn.Module], labels: TensorDictBase | None,
+    model: ResidualDynamics | None, demos: TensorDictBase, eval_seed: int,
+) -> tuple[dict, dict | None]:
+    """The robustness figures of one seed and, where the task's true dynamics are known, its labels' certificate."""
+    figures, certificate = robustness_figures(cfg, task, policies, labels, eval_seed), None
+    if labels is not None and model is not None and task.true_dynamics is not None:
+        certificate = label_certificates(labels, demos, model, task.true_dynamics, mode=cfg.labels.mode,
+                                         solver=cfg.labels.solver)
+    return figures, certificate
+
+
+def certificate_fraction(label_rows: list[dict]) -> float | None:
+    """Mean over seeds of the share of labels within their certificate (None when none was measured)."""
+    return _mean([r["certificate"]["within_bound_fraction"] for r in label_rows if r.get("certificate")])
 
 
 def robustness_figures(
@@ -486,7 +502,12 @@ def config_hash(cfg: DictConfig) -> str:
     container = OmegaConf.to_container(cfg, resolve=True)
     for key in _NON_RESULT_FIELDS:
         container.pop(key, None)
-    return hashlib.sha256(json.dumps(container, sort_keys=True).encode()).hexdigest()[:16]
+    return _short_hash(container)
+
+
+def _short_hash(document: dict) -> str:
+    """16 hex digits of the SHA-256 of a JSON document (keys sorted): a key for cached artefacts."""
+    return hashlib.sha256(json.dumps(document, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def environment_info() -> dict:
@@ -564,8 +585,7 @@ def cached_demonstrations(cfg: DictConfig, task: TaskSpec, cache: Path) -> Tenso
         return prepare_demonstrations(cfg, task)  # a file or dataset: reading it again is cheap
     settings = {"task": OmegaConf.to_container(cfg.task, resolve=True), "data": OmegaConf.to_container(cfg.data, resolve=True),
                 "demos": cfg.budget.demos, "steps": episode_steps(cfg, task)}
-    key = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
-    path = cache / f"demos-{key}.npz"
+    path = cache / f"demos-{_short_hash(settings)}.npz"
     if cfg.resume and path.exists():
         return load_demonstrations(path)
     demos = prepare_demonstrations(cfg, task)
@@ -629,9 +649,8 @@ def aggregate(cfg: DictConfig, task: TaskSpec, seeds: list[int], per_seed: list[
         "oracle_label_error_mean": _mean([r["oracle_label_error_mean"] for r in label_rows]),
         "per_seed": label_rows,
     } if label_rows else {"generated": 0, "accepted": 0, "label_error_mean": None, "oracle_label_error_mean": None}
-    certificates = [r["certificate"] for r in label_rows if r.get("certificate")]
-    if certificates:
-        labels["certificate_within_bound_fraction"] = _mean([c["within_bound_fraction"] for c in certificates])
+    if certificate_fraction(label_rows) is not None:
+        labels["certificate_within_bound_fraction"] = certificate_fraction(label_rows)
     return {
         "version": RESULTS_VERSION,
         "task": task.name,

@@ -27,8 +27,7 @@ from ccil_rl.config import Config
 from ccil_rl.data.demos import load_demonstrations
 from ccil_rl.modules.dynamics import ResidualDynamics
 from ccil_rl.modules.policy import make_bc_policy
-from ccil_rl.pipeline import aggregate_robustness, generate_labels, robustness_figures
-from ccil_rl.robustness import label_certificates
+from ccil_rl.pipeline import aggregate_robustness, certificate_fraction, generate_labels, measure_robustness
 from ccil_rl.tasks import get_task
 
 
@@ -71,7 +70,7 @@ def main() -> None:
         seed_result = json.loads(seed_file.read_text()) if seed_file else {"seed": seed}
         policies = {m: load_policy(args.run_dir / f"seed{seed}_{m}.pt", cfg, task, demos["observation"])
                     for m in results["methods"]}
-        labels, model, certificate = None, None, None
+        labels, model = None, None
         dynamics_file = args.run_dir / f"seed{seed}_dynamics.pt"
         if dynamics_file.exists() and cfg.labels.dynamics == "learned":
             state = torch.load(dynamics_file, weights_only=True)
@@ -80,21 +79,17 @@ def main() -> None:
             model.requires_grad_(False)
             labels, stats = generate_labels(demos, cfg.labels, task, model=model, seed=seed)
             check_labels(results["labels"]["per_seed"][results["seeds"].index(seed)], stats, seed)
-            if task.true_dynamics is not None:
-                certificate = label_certificates(labels, demos, model, task.true_dynamics, mode=cfg.labels.mode,
-                                                 solver=cfg.labels.solver)
-        eval_seed = cfg.eval.seed_offset + seed
-        seed_result["robustness"] = robustness_figures(cfg, task, policies, labels, eval_seed)
+        seed_result["robustness"], certificate = measure_robustness(
+            cfg, task, policies, labels, model, demos, cfg.eval.seed_offset + seed)
         if certificate is not None:
             seed_result.setdefault("labels", {})["certificate"] = certificate
             results["labels"]["per_seed"][results["seeds"].index(seed)]["certificate"] = certificate
         per_seed.append(seed_result)
     results["robustness"] = aggregate_robustness(per_seed)
     results["robustness"]["measured_after_the_run"] = "scripts/robustness_of_run.py on the run's saved policies and models"
-    certificates = [r["certificate"] for r in results["labels"]["per_seed"] if r.get("certificate")]
-    if certificates:
-        results["labels"]["certificate_within_bound_fraction"] = (
-            sum(c["within_bound_fraction"] for c in certificates) / len(certificates))
+    fraction = certificate_fraction(results["labels"]["per_seed"])
+    if fraction is not None:
+        results["labels"]["certificate_within_bound_fraction"] = fraction
     if args.raw:  # written only once every seed has passed its label check
         for seed_result in per_seed:
             write_json(args.raw / f"seed{seed_result['seed']}.json", seed_result)
