@@ -11,9 +11,7 @@ far is saved to ``ccil_rl/experts/weights/<task>_sac.pt`` with its return and st
 from __future__ import annotations
 
 import argparse
-import json
 import logging
-import os
 import shutil
 import sys
 import time
@@ -26,6 +24,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import SACLoss, SoftUpdate
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from ccil_rl.artifacts import save_tensors, write_json  # noqa: E402
 from ccil_rl.envs.mujoco import DIMS, EPISODE_STEPS, GYM_IDS, make_mujoco_env  # noqa: E402
 from ccil_rl.evaluation import evaluate_policy  # noqa: E402
 from ccil_rl.experts.sac import (deterministic_expert, expert_weights_path, make_qvalue,  # noqa: E402
@@ -75,13 +74,8 @@ def save_checkpoint(directory: Path, state: dict, buffer: ReplayBuffer) -> None:
 
 
 def save_best(path: Path, actor_net: torch.nn.Module, info: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".pt.tmp")
-    torch.save(actor_net.state_dict(), tmp)
-    os.replace(tmp, path)
-    tmp_info = path.with_suffix(".json.tmp")
-    tmp_info.write_text(json.dumps(info, indent=2) + "\n")
-    os.replace(tmp_info, path.with_suffix(".json"))
+    save_tensors(path, actor_net.state_dict())
+    write_json(path.with_suffix(".json"), info)
 
 
 def main() -> None:

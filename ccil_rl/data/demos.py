@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import Callable
@@ -19,6 +18,7 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import EnvBase
 
+from ccil_rl.artifacts import atomic_path
 from ccil_rl.errors import DataError
 
 _NEXT_KEYS = ("observation", "reward", "done", "terminated", "truncated")
@@ -276,16 +276,8 @@ def save_demonstrations(td: TensorDictBase, path: str | os.PathLike) -> Path:
     }
     for key in _NEXT_KEYS:
         arrays[f"next_{key}"] = td["next", key].numpy()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-    os.close(fd)
-    try:
-        with open(tmp, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        np.savez(f, **arrays)
     return path
 
 
