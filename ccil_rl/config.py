@@ -46,6 +46,7 @@ class DynamicsSelectionConfig:
     sampling_sigma: list[float] = field(default_factory=lambda: [1e-4, 3e-4, 5e-4])  # σ grid
     include_unconstrained: bool = True
     max_steps: Optional[int] = None  # optimiser steps per candidate (on top of the budget's cap)
+    retrain: bool = False  # after choosing on capped candidates, train the chosen one with the budget's steps
 
 
 @dataclass
@@ -201,6 +202,9 @@ def validate_config(cfg: Any) -> None:
     _check(sel.mode == "fixed" or bool(sel.include_unconstrained or (sel.lipschitz and sel.penalty_weight and sel.sampling_sigma)),
            "dynamics.selection", "at least one candidate", dict(sel))
     _check(sel.max_steps is None or sel.max_steps >= 1, "dynamics.selection.max_steps", "a positive integer or null", sel.max_steps)
+    _check(not sel.retrain or sel.max_steps is not None, "dynamics.selection.retrain",
+           "false unless dynamics.selection.max_steps caps the candidates (uncapped, the chosen one is already fully trained)",
+           sel.retrain)
     _check(lab.mode in MODES, "labels.mode", f"one of {MODES}", lab.mode)
     _check(lab.solver in SOLVERS, "labels.solver", f"one of {SOLVERS}", lab.solver)
     _check(lab.dynamics in ("learned", "true"), "labels.dynamics", "'learned' or 'true'", lab.dynamics)

@@ -52,7 +52,7 @@ from ccil_rl.modules.lipschitz import SpectralProjection
 from ccil_rl.modules.policy import make_bc_policy
 from ccil_rl.modules.slack import SlackNetwork
 from ccil_rl.robustness import LABEL_ACTION_CAVEAT, label_action_error, label_certificates, perturbation_sweep
-from ccil_rl.selection import select_dynamics
+from ccil_rl.selection import candidate_configs, select_dynamics
 from ccil_rl.video import record_video
 from ccil_rl.objectives.dynamics import DynamicsLoss
 from ccil_rl.stats import paired_permutation_test, summarize
@@ -361,23 +361,29 @@ def run_seed(
             say(f"training the dynamics model ({cfg.dynamics.continuity})")
             t = time.perf_counter()
             train, validation = split_episodes(demos, cfg.data.validation_fraction, seed)
-            if cfg.dynamics.selection.mode == "bound":
-                def fit(candidate: DictConfig, index: int) -> tuple[ResidualDynamics, dict]:
-                    caps = [c for c in (cfg.budget.max_dynamics_steps, cfg.dynamics.selection.max_steps) if c]
-                    return train_dynamics(
-                        train, validation, candidate, seed=seed, max_steps=min(caps) if caps else None,
-                        logger=None, progress=cfg.progress, checkpoint_dir=checkpoint(f"dynamics_candidate{index}"),
-                        checkpoint_every=cfg.checkpoint_every,
-                    )
+            sel = cfg.dynamics.selection
 
-                model, result["dynamics"], result["dynamics_selection"] = select_dynamics(
-                    train, validation, cfg.dynamics, cfg.labels.mode, fit, say)
-            else:
-                model, result["dynamics"] = train_dynamics(
-                    train, validation, cfg.dynamics, seed=seed, max_steps=cfg.budget.max_dynamics_steps,
-                    logger=logger_for("dynamics"), progress=cfg.progress, checkpoint_dir=checkpoint("dynamics"),
-                    checkpoint_every=cfg.checkpoint_every,
+            def fit(dcfg: DictConfig, max_steps: int | None, name: str, logged: bool) -> tuple[ResidualDynamics, dict]:
+                return train_dynamics(
+                    train, validation, dcfg, seed=seed, max_steps=max_steps,
+                    logger=logger_for("dynamics") if logged else None, progress=cfg.progress,
+                    checkpoint_dir=checkpoint(name), checkpoint_every=cfg.checkpoint_every,
                 )
+
+            if sel.mode == "bound":
+                caps = [c for c in (cfg.budget.max_dynamics_steps, sel.max_steps) if c]
+                model, result["dynamics"], record = select_dynamics(
+                    train, validation, cfg.dynamics, cfg.labels.mode,
+                    lambda candidate, index: fit(candidate, min(caps) if caps else None, f"dynamics_candidate{index}", False),
+                    say)
+                record["retrained"] = bool(sel.retrain)
+                result["dynamics_selection"] = record
+            if sel.mode == "fixed" or sel.retrain:
+                dcfg = cfg.dynamics
+                if sel.mode == "bound":
+                    say("retraining the chosen candidate with the budget's steps")
+                    dcfg = candidate_configs(cfg.dynamics)[record["chosen"]][1]
+                model, result["dynamics"] = fit(dcfg, cfg.budget.max_dynamics_steps, "dynamics", True)
             save_tensors(run_dir / f"seed{seed}_dynamics.pt", model.state_dict())
             timings["dynamics"] += time.perf_counter() - t
         say(f"generating {cfg.labels.mode} labels ({cfg.labels.solver})")

@@ -113,6 +113,8 @@ CASES: dict[str, tuple[str, Callable[[Path], list[str]], str]] = {
     "no_candidates": ("model selection with an empty grid", _const(
         "dynamics.selection.mode=bound", "dynamics.selection.include_unconstrained=false",
         "dynamics.selection.lipschitz=[]"), "dynamics.selection"),
+    "retrain_uncapped": ("retraining the chosen model when the candidates were not capped", _const(
+        "dynamics.selection.mode=bound", "dynamics.selection.retrain=true"), "dynamics.selection.retrain"),
     "npz_without_path": ("data=npz without a path", _const("data=npz"), "data.path"),
     "dataset_without_id": ("data=minari without a dataset id", _const("data=minari"), "data.dataset_id"),
     "missing_file": ("a data file that does not exist", _const("data=npz", "data.path=/nonexistent/demos.npz"), "data.path"),

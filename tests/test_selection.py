@@ -84,3 +84,27 @@ def test_results_json_of_a_bound_selected_run_holds_the_selection(tmp_path):
     assert selection["criterion"] == "0.001 L + (1 + L) eps"
     assert all(c["figures"]["optim_steps"] == 20 for c in selection["candidates"])
     assert results["dynamics"][0] == selection["candidates"][selection["chosen"]]["figures"]
+
+
+def test_retrain_trains_the_chosen_candidate_again_with_the_budgets_steps(tmp_path):
+    from hydra import compose, initialize_config_dir
+
+    from ccil_rl.config import register_configs
+    from ccil_rl.pipeline import run
+    from conftest import REPO_ROOT
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(REPO_ROOT / "conf"), version_base="1.3"):
+        cfg = compose("config", overrides=[
+            "budget=smoke", "seeds=[0]", "methods=[ccil]", "dynamics=bound_selection", "progress=false",
+            "logger.backend=none", "budget.eval_episodes=2", "dynamics.selection.lipschitz=[2.0]",
+            "dynamics.selection.penalty_weight=[0.5]", "dynamics.selection.sampling_sigma=[1e-4]",
+            "dynamics.selection.max_steps=5", "dynamics.selection.retrain=true"])
+    results = run(cfg, tmp_path)
+    (selection,) = results["dynamics_selection"]
+    assert selection["retrained"] is True
+    assert all(c["figures"]["optim_steps"] == 5 for c in selection["candidates"])
+    final = results["dynamics"][0]
+    chosen = selection["candidates"][selection["chosen"]]
+    assert final["optim_steps"] > 5
+    assert final["continuity"] == chosen["continuity"]
