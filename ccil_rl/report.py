@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import statistics
 import sys
 from pathlib import Path
 
@@ -237,6 +238,68 @@ def plot_robustness(results: dict[str, dict], path: Path) -> bool:
     return True
 
 
+def _candidate_name(c: dict) -> str:
+    if c["continuity"] == "none":
+        return "unconstrained"
+    return f"L̄={c['lipschitz']:g}, λ={c['penalty_weight']:g}, σ={c['sampling_sigma']:g}"
+
+
+def selection_table(results: dict[str, dict]) -> list[str]:
+    """Bound-based model selection (appendix D.3): which candidate each seed chose, and its bound."""
+    rows = {name: r for name, r in results.items() if r.get("dynamics_selection")}
+    if not rows:
+        return []
+    lines = ["Each seed trains every candidate on its training episodes and keeps the smallest label-error bound "
+             "(`python -m ccil_rl dynamics=bound_selection`); ε is the validation error, L the largest measured local "
+             "‖∂f̂/∂s‖. Retrained: the chosen configuration was trained again with the budget's steps after a capped sweep.", "",
+             "| task | candidates | criterion | chosen (seeds) | bound, chosen | bound, unconstrained | ε, L of chosen | retrained |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows.values():
+        records = r["dynamics_selection"]
+        chosen = [rec["candidates"][rec["chosen"]] for rec in records]
+        counts: dict[str, int] = {}
+        for c in chosen:
+            counts[_candidate_name(c)] = counts.get(_candidate_name(c), 0) + 1
+        picks = "; ".join(f"{name} ({n})" for name, n in sorted(counts.items(), key=lambda kv: -kv[1]))
+        free = [c["bound"] for rec in records for c in rec["candidates"] if c["continuity"] == "none"]
+        lines.append(
+            f"| {r['task']} | {len(records[0]['candidates'])} × {len(records)} seeds | `{records[0]['criterion']}` | {picks} | "
+            f"{statistics.fmean(c['bound'] for c in chosen):.3g} | {'–' if not free else f'{statistics.fmean(free):.3g}'} | "
+            f"{statistics.fmean(c['validation_error'] for c in chosen):.2e}, {statistics.fmean(c['lipschitz_measured'] for c in chosen):.3f} | "
+            f"{'yes' if all(rec.get('retrained') for rec in records) else 'no'} |")
+    return lines
+
+
+def plot_selection(results: dict[str, dict], path: Path) -> bool:
+    """Per task: every candidate's bound over the seeds (median, min-max), and how many seeds chose it."""
+    rows = [r for r in results.values() if r.get("dynamics_selection")]
+    if not rows:
+        return False
+    fig, axes = plt.subplots(len(rows), 1, figsize=(11, 3.6 * len(rows)), squeeze=False)
+    for ax, r in zip(axes[:, 0], rows):
+        records = r["dynamics_selection"]
+        names = [_candidate_name(c) for c in records[0]["candidates"]]
+        per_candidate = list(zip(*[[c["bound"] for c in rec["candidates"]] for rec in records]))
+        median = [statistics.median(b) for b in per_candidate]
+        low, high = [min(b) for b in per_candidate], [max(b) for b in per_candidate]
+        picks = [sum(rec["chosen"] == i for rec in records) for i in range(len(names))]
+        x = list(range(len(names)))
+        ax.bar(x, median, color=["C1" if n else "C0" for n in picks])
+        ax.errorbar(x, median, yerr=[[m - lo for m, lo in zip(median, low)], [hi - m for m, hi in zip(median, high)]],
+                    fmt="none", ecolor="k", lw=0.8)
+        for i, n in enumerate(picks):
+            if n:
+                ax.annotate(f"{n}×", (i, high[i]), ha="center", va="bottom", fontsize=8)
+        ax.set_yscale("log")
+        ax.set_xticks(x, names, rotation=75, fontsize=7)
+        ax.set_ylabel("label-error bound")
+        ax.set_title(f"{r['task']}: {records[0]['criterion']} (orange: chosen by some seed)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100, metadata=PNG_METADATA)
+    plt.close(fig)
+    return True
+
+
 def diagnostics_table(directory: Path) -> list[str]:
     files = sorted((directory / "diagnostics").glob("*.json"))
     if not files:
@@ -361,6 +424,9 @@ def full_report(results: dict[str, dict], directory: Path, has_normalised: bool)
     diagnostics = diagnostics_table(directory)
     if diagnostics:
         lines += ["## Label coverage", "", *diagnostics, ""]
+    selection = selection_table(results)
+    if selection:
+        lines += ["## Dynamics-model selection", "", *selection, "", "![model selection](selection.png)", ""]
     robustness = robustness_table(results)
     if robustness:
         lines += ["## Robustness", "", *robustness, "", "![robustness](robustness.png)", ""]
@@ -400,6 +466,7 @@ def main(argv: list[str] | None = None) -> int:
     plot_returns(results, args.results / "returns.png")
     has_normalised = plot_normalised(results, args.results, args.results / "normalized.png")
     plot_robustness(results, args.results / "robustness.png")
+    plot_selection(results, args.results / "selection.png")
     (args.results / "README.md").write_text(full_report(results, args.results, has_normalised))
     if str(args.readme) != "none":
         update_readme(args.readme, "results", readme_section(results, args.results, has_normalised))

@@ -100,3 +100,27 @@ def test_robustness_figures_get_a_table_and_a_plot(workspace, tmp_path):
     text = (results / "README.md").read_text()
     assert "## Robustness" in text and "| pendulum_cont | CCIL | 0.3 | -300 (0.1) | -200 (0.1) | -900 (3) | 97% |" in text
     assert (results / "robustness.png").stat().st_size > 0
+
+
+def test_bound_selection_gets_a_table_and_a_plot(workspace):
+    """A results file carrying dynamics_selection records (dynamics=bound_selection) is reported per task."""
+    results, _ = workspace
+    name = "pendulum_cont"
+    r = json.loads((results / f"{name}.json").read_text())
+
+    def candidate(continuity: str, bound: float, **params) -> dict:
+        return {"continuity": continuity, **params, "validation_error": bound / 2, "lipschitz_measured": 0.5, "bound": bound}
+
+    def record(chosen: int) -> dict:
+        return {"criterion": "0.001 L + (1 + L) eps", "chosen": chosen, "retrained": True, "candidates": [
+            candidate("none", 0.9), candidate("sampling", 0.2, lipschitz=2.0, penalty_weight=0.3, sampling_sigma=1e-4),
+            candidate("sampling", 0.6, lipschitz=5.0, penalty_weight=0.5, sampling_sigma=5e-4)]}
+
+    r["dynamics_selection"] = [{"seed": s, **record(1 if s < 3 else 2)} for s in range(4)]
+    (results / f"{name}.json").write_text(json.dumps(r))
+    assert report.main([str(results), "--readme", "none"]) == 0
+    text = (results / "README.md").read_text()
+    assert "## Dynamics-model selection" in text
+    assert ("| pendulum_cont | 3 × 4 seeds | `0.001 L + (1 + L) eps` | L̄=2, λ=0.3, σ=0.0001 (3); L̄=5, λ=0.5, σ=0.0005 (1) | "
+            "0.3 | 0.9 | 1.50e-01, 0.500 | yes |") in text
+    assert (results / "selection.png").stat().st_size > 0
