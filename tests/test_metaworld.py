@@ -99,6 +99,47 @@ def test_rows_are_seeded_independently_and_reproducibly():
     assert len({tuple(r[36:39]) for r in resets}) > 1
 
 
+def _random_episodes(env, episodes: int, steps: int = 25, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(episodes):
+        observations = [env.reset()[0]]
+        for _ in range(steps):
+            observations.append(env.step(rng.uniform(-1, 1, 4).astype(np.float32))[0])
+        out.append(np.stack(observations))
+    return np.stack(out)
+
+
+def test_a_returned_row_plays_the_episodes_of_a_newly_built_one():
+    pool = M.RowPool(capacity=1)
+    fresh = _random_episodes(pool.lend("push-v3", 11), 3)  # never returned: a newly built env's episodes
+    used = pool.lend("push-v3", 11)
+    _random_episodes(used, 2, seed=1)  # moves its configuration stream and its MuJoCo state on
+    used.close()
+    used.close()  # a second close (as at garbage collection) does not return it twice
+    assert len(pool) == 1
+    again = pool.lend("push-v3", 11)
+    assert again is used and len(pool) == 0
+    np.testing.assert_array_equal(_random_episodes(again, 3), fresh)
+    other = pool.lend("push-v3", 12)
+    again.close()
+    other.close()
+    assert len(pool) == 1 and pool.lend("push-v3", 12) is other  # capacity 1 keeps the last returned
+
+
+def test_batched_env_returns_its_rows_on_close_and_replays_identically():
+    expert = make_metaworld_expert("push-v3")
+    env = M.make_metaworld_env("push-v3", 2, seed=21)
+    first = env.rollout(15, expert)
+    env.close()
+    rows = {id(r) for r in M.ROW_POOL.idle() if r.key[1] in (M.row_seed(21, 0), M.row_seed(21, 1))}
+    assert len(rows) == 2
+    env = M.make_metaworld_env("push-v3", 2, seed=21)
+    assert {id(r) for r in env._env.envs} == rows
+    assert (env.rollout(15, expert) == first).all()
+    env.close()
+
+
 @pytest.mark.parametrize("task", ["metaworld_drawer_close", "metaworld_button_press_topdown"])
 def test_expert_succeeds_and_demos_are_valid(task):
     spec = get_task(task)

@@ -20,6 +20,7 @@ gives Python floats), which puts MetaWorld's ``success`` flag at ``("next", "suc
 """
 from __future__ import annotations
 
+from collections import OrderedDict
 from functools import partial
 from typing import Any
 
@@ -90,13 +91,82 @@ def _check_task(task: str) -> None:
         raise ValueError(f"unknown MetaWorld task '{task}'; expected a v3 name such as {', '.join(TASK_NAMES)}")
 
 
-def make_metaworld_gym_env(task: str, seed: int) -> gym.Env:
-    """One MT1 env of ``task`` (e.g. ``"push-v3"``) with the observation and info fixes, seeded ``seed``."""
+def _build_row(task: str, seed: int) -> gym.Env:
     import metaworld  # noqa: F401  (registers the Meta-World gymnasium ids)
 
-    _check_task(task)
     env = gym.make("Meta-World/MT1", env_name=task, seed=int(seed), disable_env_checker=True)
     return InfoToNumpy(RelaxedObservation(env))
+
+
+class PooledRow(gym.Wrapper):
+    """A built MT1 env lent by :class:`RowPool`: ``close()`` hands it back instead of destroying it."""
+
+    def __init__(self, env: gym.Env, pool: "RowPool", key: tuple[str, int]) -> None:
+        super().__init__(env)
+        self.key = key
+        self.pool = pool
+        self.pristine = env.get_wrapper_attr("get_checkpoint")()  # task list and RNG states right after construction
+        self.lent = True
+
+    def restore(self) -> None:
+        """Back to the state of a freshly constructed env of the same seed (MuJoCo's data is reset at every reset)."""
+        self.env.get_wrapper_attr("load_checkpoint")([self.pristine])
+
+    def close(self) -> None:
+        if self.lent:
+            self.lent = False
+            self.pool.give_back(self)
+
+
+class RowPool:
+    """Built MT1 envs kept for reuse, keyed by ``(task, seed)``.
+
+    Building an MT1 env takes about a second (MuJoCo parses the model twice and MT1 resets 50 times to draw
+    its configurations), longer than most of an evaluation episode. An env handed back is restored from the
+    MetaWorld checkpoint taken right after its construction (its configurations and every RNG state), so it
+    plays exactly the episodes a newly built env of that seed would (tested). Each env is lent to one user at
+    a time; at most ``capacity`` idle envs are kept (about 24 MB each), the least recently returned go first.
+    """
+
+    def __init__(self, capacity: int = 128) -> None:
+        self.capacity = capacity
+        self._idle: OrderedDict[int, PooledRow] = OrderedDict()
+
+    def lend(self, task: str, seed: int) -> PooledRow:
+        key = (task, int(seed))
+        for ident, row in self._idle.items():
+            if row.key == key:
+                del self._idle[ident]
+                row.restore()
+                row.lent = True
+                return row
+        return PooledRow(_build_row(task, seed), self, key)
+
+    def give_back(self, row: PooledRow) -> None:
+        self._idle[id(row)] = row
+        while len(self._idle) > self.capacity:
+            self._idle.popitem(last=False)[1].env.close()
+
+    def idle(self) -> list[PooledRow]:
+        """The envs waiting to be lent again, least recently returned first."""
+        return list(self._idle.values())
+
+    def clear(self) -> None:
+        """Destroy every idle env."""
+        while self._idle:
+            self._idle.popitem(last=False)[1].env.close()
+
+    def __len__(self) -> int:
+        return len(self._idle)
+
+
+ROW_POOL = RowPool()
+
+
+def make_metaworld_gym_env(task: str, seed: int) -> gym.Env:
+    """One MT1 env of ``task`` (e.g. ``"push-v3"``) with the observation and info fixes, seeded ``seed``."""
+    _check_task(task)
+    return ROW_POOL.lend(task, seed)
 
 
 def make_metaworld_env(task: str, num_envs: int = 1, seed: int = 0) -> GymWrapper:
