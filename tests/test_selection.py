@@ -64,7 +64,8 @@ def test_the_smallest_bound_is_chosen_and_recorded(pendulum_split):
     assert torch.isfinite(pred).all()
 
 
-def test_results_json_of_a_bound_selected_run_holds_the_selection(tmp_path):
+def run_selection(tmp_path, *overrides: str) -> dict:
+    """A smoke CCIL run with dynamics=bound_selection and a one-λ grid; ``overrides`` complete it."""
     from hydra import compose, initialize_config_dir
 
     from ccil_rl.config import register_configs
@@ -76,9 +77,12 @@ def test_results_json_of_a_bound_selected_run_holds_the_selection(tmp_path):
         cfg = compose("config", overrides=[
             "budget=smoke", "seeds=[0]", "methods=[ccil]", "dynamics=bound_selection", "progress=false",
             "logger.backend=none", "budget.eval_episodes=2", "dynamics.selection.lipschitz=[2.0]",
-            "dynamics.selection.penalty_weight=[0.5]", "dynamics.selection.sampling_sigma=[1e-4,5e-4]",
-            "dynamics.selection.max_steps=20"])
-    results = run(cfg, tmp_path)
+            "dynamics.selection.penalty_weight=[0.5]", *overrides])
+    return run(cfg, tmp_path)
+
+
+def test_results_json_of_a_bound_selected_run_holds_the_selection(tmp_path):
+    results = run_selection(tmp_path, "dynamics.selection.sampling_sigma=[1e-4,5e-4]", "dynamics.selection.max_steps=20")
     (selection,) = results["dynamics_selection"]
     assert selection["seed"] == 0 and len(selection["candidates"]) == 3
     assert selection["criterion"] == "0.001 L + (1 + L) eps"
@@ -87,20 +91,8 @@ def test_results_json_of_a_bound_selected_run_holds_the_selection(tmp_path):
 
 
 def test_retrain_trains_the_chosen_candidate_again_with_the_budgets_steps(tmp_path):
-    from hydra import compose, initialize_config_dir
-
-    from ccil_rl.config import register_configs
-    from ccil_rl.pipeline import run
-    from conftest import REPO_ROOT
-
-    register_configs()
-    with initialize_config_dir(config_dir=str(REPO_ROOT / "conf"), version_base="1.3"):
-        cfg = compose("config", overrides=[
-            "budget=smoke", "seeds=[0]", "methods=[ccil]", "dynamics=bound_selection", "progress=false",
-            "logger.backend=none", "budget.eval_episodes=2", "dynamics.selection.lipschitz=[2.0]",
-            "dynamics.selection.penalty_weight=[0.5]", "dynamics.selection.sampling_sigma=[1e-4]",
-            "dynamics.selection.max_steps=5", "dynamics.selection.retrain=true"])
-    results = run(cfg, tmp_path)
+    results = run_selection(tmp_path, "dynamics.selection.sampling_sigma=[1e-4]", "dynamics.selection.max_steps=5",
+                            "dynamics.selection.retrain=true")
     (selection,) = results["dynamics_selection"]
     assert selection["retrained"] is True
     assert all(c["figures"]["optim_steps"] == 5 for c in selection["candidates"])
