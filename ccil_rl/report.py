@@ -251,11 +251,14 @@ def selection_table(results: dict[str, dict]) -> list[str]:
         return []
     lines = ["Each seed trains every candidate on its training episodes and keeps the smallest label-error bound "
              "(`python -m ccil_rl dynamics=bound_selection`); ε is the validation error, L the largest measured local "
-             "‖∂f̂/∂s‖. Retrained: the chosen configuration was trained again with the budget's steps after a capped sweep.", "",
-             "| task | candidates | criterion | chosen (seeds) | bound, chosen | bound, unconstrained | ε, L of chosen | retrained |",
-             "|---|---|---|---|---|---|---|---|"]
+             "‖∂f̂/∂s‖. Distinct: candidates with different (ε, L), fewest and most over the seeds (a penalty that never "
+             "binds trains the same model as its neighbours). Retrained: the chosen configuration was trained again with the "
+             "budget's steps after a capped sweep.", "",
+             "| task | candidates | distinct | criterion | chosen (seeds) | bound, chosen | bound, unconstrained | ε, L of chosen (in the sweep) | retrained |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in rows.values():
         records = r["dynamics_selection"]
+        distinct = [len({(c["validation_error"], c["lipschitz_measured"]) for c in rec["candidates"]}) for rec in records]
         chosen = [rec["candidates"][rec["chosen"]] for rec in records]
         counts: dict[str, int] = {}
         for c in chosen:
@@ -263,7 +266,8 @@ def selection_table(results: dict[str, dict]) -> list[str]:
         picks = "; ".join(f"{name} ({n})" for name, n in sorted(counts.items(), key=lambda kv: -kv[1]))
         free = [c["bound"] for rec in records for c in rec["candidates"] if c["continuity"] == "none"]
         lines.append(
-            f"| {r['task']} | {len(records[0]['candidates'])} × {len(records)} seeds | `{records[0]['criterion']}` | {picks} | "
+            f"| {r['task']} | {len(records[0]['candidates'])} × {len(records)} seeds | {min(distinct)}–{max(distinct)} | "
+            f"`{records[0]['criterion']}` | {picks} | "
             f"{statistics.fmean(c['bound'] for c in chosen):.3g} | {'–' if not free else f'{statistics.fmean(free):.3g}'} | "
             f"{statistics.fmean(c['validation_error'] for c in chosen):.2e}, {statistics.fmean(c['lipschitz_measured'] for c in chosen):.3f} | "
             f"{'yes' if all(rec.get('retrained') for rec in records) else 'no'} |")

@@ -121,6 +121,6 @@ def test_bound_selection_gets_a_table_and_a_plot(workspace):
     assert report.main([str(results), "--readme", "none"]) == 0
     text = (results / "README.md").read_text()
     assert "## Dynamics-model selection" in text
-    assert ("| pendulum_cont | 3 × 4 seeds | `0.001 L + (1 + L) eps` | L̄=2, λ=0.3, σ=0.0001 (3); L̄=5, λ=0.5, σ=0.0005 (1) | "
+    assert ("| pendulum_cont | 3 × 4 seeds | 3–3 | `0.001 L + (1 + L) eps` | L̄=2, λ=0.3, σ=0.0001 (3); L̄=5, λ=0.5, σ=0.0005 (1) | "
             "0.3 | 0.9 | 1.50e-01, 0.500 | yes |") in text
     assert (results / "selection.png").stat().st_size > 0
