@@ -100,3 +100,20 @@ def test_retrain_trains_the_chosen_candidate_again_with_the_budgets_steps(tmp_pa
     chosen = selection["candidates"][selection["chosen"]]
     assert final["optim_steps"] > 5
     assert final["continuity"] == chosen["continuity"]
+
+
+@pytest.mark.parametrize("task", ["metaworld_push", "metaworld_soccer", "metaworld_drawer_open", "metaworld_window_close"])
+def test_task_configs_without_release_settings_use_the_recorded_choice(task):
+    """The four MetaWorld tasks the release has no settings for fix the model scripts/choose_dynamics.py chose."""
+    import json
+
+    from hydra import compose, initialize_config_dir
+
+    from ccil_rl.config import register_configs
+    from conftest import REPO_ROOT
+
+    chosen = json.loads((REPO_ROOT / "results" / "selection" / f"{task}.json").read_text())["chosen"]
+    register_configs()
+    with initialize_config_dir(config_dir=str(REPO_ROOT / "conf"), version_base="1.3"):
+        dynamics = compose("config", overrides=[f"task={task}"]).dynamics
+    assert {key: dynamics[key] for key in chosen} == pytest.approx(chosen)

@@ -1,18 +1,22 @@
 # @package _global_
-# MetaWorld soccer-v3 (not in the release). The coffee-push settings, chosen by analogy (a free object pushed
-# to a goal), not tuned: spectral normalisation with per-layer cap 4, 512x512 dynamics for 100 epochs at
-# batch 512; BackTrack labels by one backward-Euler step, ε=0.15; BC 200 epochs at 512;
+# MetaWorld soccer-v3 (not in the release). Dynamics chosen on training data only: the appendix D.3 sweep ranked by the
+# Theorem 4.2 bound on a development split (scripts/choose_dynamics.py, seed 0, 400 steps per candidate;
+# results/selection/metaworld_soccer.json) picked the sampling penalty L=2, λ=0.3, σ=0.0003.
+# The rest are the coffee-push settings, by analogy (a free object pushed to a goal), not tuned:
+# BackTrack labels by one backward-Euler step, ε=0.15; BC 200 epochs at 512;
 # evaluation perturbed with σ=3e-4 on observations and actions, as in the release
 # (eval.observation_noise=0 eval.action_noise=0 for the clean env).
 defaults:
-  - override /dynamics: spectral
+  - override /dynamics: sampling
   - override /labels: backtrack
 
 task:
   name: metaworld_soccer
 dynamics:
   hidden: [512, 512]
-  spectral_cap: 4.0
+  lipschitz: 2.0
+  penalty_weight: 0.3
+  sampling_sigma: 0.0003
   epochs: 100
   batch_size: 512
 labels:

@@ -1,7 +1,9 @@
 # @package _global_
-# MetaWorld window-close-v3 (not in the release). The drawer-close settings, chosen by analogy (a sliding
-# articulated part pushed shut), not tuned: sampling penalty L=3, λ=5e-4, 512x512 dynamics for 250 epochs at
-# batch 512; Newton BackTrack labels, ε=10; BC 200 epochs at 512;
+# MetaWorld window-close-v3 (not in the release). Dynamics chosen on training data only: the appendix D.3 sweep ranked by the
+# Theorem 4.2 bound on a development split (scripts/choose_dynamics.py, seed 0, 400 steps per candidate;
+# results/selection/metaworld_window_close.json) picked the sampling penalty L=3, λ=0.5, σ=0.0003.
+# The rest are the drawer-close settings, by analogy (a sliding articulated part pushed shut), not tuned:
+# Newton BackTrack labels, ε=10; BC 200 epochs at 512;
 # evaluation perturbed with σ=3e-4 on observations and actions, as in the release
 # (eval.observation_noise=0 eval.action_noise=0 for the clean env).
 defaults:
@@ -13,7 +15,8 @@ task:
 dynamics:
   hidden: [512, 512]
   lipschitz: 3.0
-  penalty_weight: 5.0e-4
+  penalty_weight: 0.5
+  sampling_sigma: 0.0003
   epochs: 250
   batch_size: 512
 labels:
