@@ -655,8 +655,9 @@ def aggregate(cfg: DictConfig, task: TaskSpec, seeds: list[int], per_seed: list[
         "oracle_label_error_mean": _mean([r["oracle_label_error_mean"] for r in label_rows]),
         "per_seed": label_rows,
     } if label_rows else {"generated": 0, "accepted": 0, "label_error_mean": None, "oracle_label_error_mean": None}
-    if certificate_fraction(label_rows) is not None:
-        labels["certificate_within_bound_fraction"] = certificate_fraction(label_rows)
+    within = certificate_fraction(label_rows)
+    if within is not None:
+        labels["certificate_within_bound_fraction"] = within
     return {
         "version": RESULTS_VERSION,
         "task": task.name,

@@ -14,6 +14,7 @@ import json
 import re
 import statistics
 import sys
+from collections import Counter
 from pathlib import Path
 
 import matplotlib
@@ -214,6 +215,13 @@ def robustness_table(results: dict[str, dict]) -> list[str]:
     return lines
 
 
+def save_figure(fig: plt.Figure, path: Path) -> None:
+    """Write ``fig`` as a PNG without a timestamp (reruns give identical files) and free it."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=100, metadata=PNG_METADATA)
+    plt.close(fig)
+
+
 def plot_robustness(results: dict[str, dict], path: Path) -> bool:
     """Per task: mean return against the size of each kind of perturbation (one row per kind)."""
     rows = [r for r in results.values() if r.get("robustness")]
@@ -232,9 +240,7 @@ def plot_robustness(results: dict[str, dict], path: Path) -> bool:
             ax.set_xlabel("velocity impulse" if kind == "kick" else "σ")
             ax.set_ylabel("return per episode")
         axes[0][col].legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100, metadata=PNG_METADATA)
-    plt.close(fig)
+    save_figure(fig, path)
     return True
 
 
@@ -260,10 +266,7 @@ def selection_table(results: dict[str, dict]) -> list[str]:
         records = r["dynamics_selection"]
         distinct = [len({(c["validation_error"], c["lipschitz_measured"]) for c in rec["candidates"]}) for rec in records]
         chosen = [rec["candidates"][rec["chosen"]] for rec in records]
-        counts: dict[str, int] = {}
-        for c in chosen:
-            counts[_candidate_name(c)] = counts.get(_candidate_name(c), 0) + 1
-        picks = "; ".join(f"{name} ({n})" for name, n in sorted(counts.items(), key=lambda kv: -kv[1]))
+        picks = "; ".join(f"{name} ({n})" for name, n in Counter(_candidate_name(c) for c in chosen).most_common())
         free = [c["bound"] for rec in records for c in rec["candidates"] if c["continuity"] == "none"]
         lines.append(
             f"| {r['task']} | {len(records[0]['candidates'])} × {len(records)} seeds | {min(distinct)}–{max(distinct)} | "
@@ -298,9 +301,7 @@ def plot_selection(results: dict[str, dict], path: Path) -> bool:
         ax.set_xticks(x, names, rotation=75, fontsize=7)
         ax.set_ylabel("label-error bound")
         ax.set_title(f"{r['task']}: {records[0]['criterion']} (orange: chosen by some seed)", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100, metadata=PNG_METADATA)
-    plt.close(fig)
+    save_figure(fig, path)
     return True
 
 
@@ -355,9 +356,7 @@ def plot_returns(results: dict[str, dict], path: Path) -> None:
         ax.set_xticks(range(len(methods)), [NAMES[m] for m in methods])
         ax.set_title(f"{r['task']} ({_data_label(r)})", fontsize=10)
         ax.set_ylabel("return per episode")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100, metadata=PNG_METADATA)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 FLOOR = -1.0  # lowest normalised score the summary plot draws
@@ -392,9 +391,7 @@ def plot_normalised(results: dict[str, dict], directory: Path, path: Path) -> bo
     ax.set_xticks(range(len(rows)), [label for label, _ in rows], fontsize=8)
     ax.set_ylabel("(score − random) / (expert − random)")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100, metadata=PNG_METADATA)
-    plt.close(fig)
+    save_figure(fig, path)
     return True
 
 
