@@ -29,6 +29,7 @@ def evaluate_policy(
     max_steps: int,
     seed: int,
     success_fn: Callable[[TensorDictBase], torch.Tensor] | None = None,
+    final_success_fn: Callable[[TensorDictBase], torch.Tensor] | None = None,
     observation_noise: float = 0.0,
     action_noise: float = 0.0,
     transforms: Sequence[Transform] = (),
@@ -37,6 +38,7 @@ def evaluate_policy(
 
     Observation/action noise wrap the env in :class:`EvalPerturbation` (the release's noisy evaluation);
     ``transforms`` are appended after it (e.g. a :class:`~ccil_rl.transforms.StateKick`).
+    ``final_success_fn`` adds ``success_at_end`` and ``success_rate_at_end`` (a second, stricter success).
     """
     env = make_env(episodes, seed)
     if transforms:
@@ -60,7 +62,7 @@ def evaluate_policy(
     returns = episode_returns(rollout)
     success = success_fn(rollout).float() if success_fn is not None else None
     env.close()
-    return {
+    out = {
         "returns": returns.tolist(),
         "return_mean": float(returns.mean()),
         "return_std": float(returns.std()) if episodes > 1 else 0.0,
@@ -68,3 +70,7 @@ def evaluate_policy(
         "success_rate": None if success is None else float(success.mean()),
         "episodes": episodes,
     }
+    if final_success_fn is not None:
+        at_end = final_success_fn(rollout).float()
+        out.update(success_at_end=at_end.tolist(), success_rate_at_end=float(at_end.mean()))
+    return out

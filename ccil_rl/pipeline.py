@@ -326,7 +326,7 @@ def run_seed(
         t = time.perf_counter()
         out = evaluate_policy(
             task.make_env, policy, episodes=episodes, max_steps=episode_steps(cfg, task), seed=eval_seed,
-            success_fn=task.success_fn,
+            success_fn=task.success_fn, final_success_fn=task.final_success_fn,
             observation_noise=cfg.eval.observation_noise, action_noise=cfg.eval.action_noise,
         )
         timings["evaluation"] += time.perf_counter() - t
@@ -627,10 +627,11 @@ def aggregate(cfg: DictConfig, task: TaskSpec, seeds: list[int], per_seed: list[
             "return_mean": float(sum(means) / len(means)),
             "return_std": summarize(means)["std"],
             "success_rate": None if success[0] is None else float(sum(success) / len(success)),
+            **_rate_at_end(rows),
             "return_summary": summarize(means),
             "per_seed": [
                 {"seed": r["seed"], "return_mean": row["return_mean"], "success_rate": row["success_rate"],
-                 "episodes": row["episodes"], "optim_steps": row["optim_steps"]}
+                 **_rate_at_end([row]), "episodes": row["episodes"], "optim_steps": row["optim_steps"]}
                 for r, row in zip(per_seed, rows)
             ],
         }
@@ -666,7 +667,7 @@ def aggregate(cfg: DictConfig, task: TaskSpec, seeds: list[int], per_seed: list[
         "config": OmegaConf.to_container(cfg, resolve=True),
         "environment": environment_info(),
         "demonstrations": {"episodes": int(demos["episode"].unique().numel()), "transitions": int(demos.shape[0])},
-        "expert": {"return_mean": _mean(expert_returns), "success_rate": _mean(expert_success)},
+        "expert": {"return_mean": _mean(expert_returns), "success_rate": _mean(expert_success), **_rate_at_end(expert_rows)},
         "methods": methods,
         "comparisons": comparisons,
         "labels": labels,
@@ -675,6 +676,12 @@ def aggregate(cfg: DictConfig, task: TaskSpec, seeds: list[int], per_seed: list[
         "robustness": aggregate_robustness(per_seed),
         "timings_s": timings,
     }
+
+
+def _rate_at_end(rows: list[dict]) -> dict:
+    """``{"success_rate_at_end": mean}`` when every row measured it (tasks with a ``final_success_fn``), else ``{}``."""
+    rates = [row.get("success_rate_at_end") for row in rows]
+    return {"success_rate_at_end": float(sum(rates) / len(rates))} if rates and None not in rates else {}
 
 
 def aggregate_robustness(per_seed: list[dict]) -> dict | None:

@@ -21,6 +21,8 @@ class TaskSpec:
         num_demos: demonstrations used (appendix Table 3).
         horizon: episode length.
         success_fn: ``[B, T]`` rollout -> ``[B]`` bool success per episode (None: no success metric).
+        final_success_fn: a stricter success reported beside ``success_fn`` (``success_rate_at_end``), e.g.
+            MetaWorld's flag at the episode's last step; None: not reported.
         successful_demos_only: discard demonstration episodes that fail ``success_fn`` and roll more.
         animate: draws one episode's observations to a file (``video=true``); None: no animation.
         true_dynamics: exact one-step map ``(obs, action) -> next_obs`` where the project owns the
@@ -47,3 +49,4 @@ class TaskSpec:
     animate: Callable[[torch.Tensor, Path], Path] | None = None  # observations [T, obs_dim] -> an animation file
     oracle_dynamics: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None
     kick_velocity: tuple[int, ...] | str | None = None
+    final_success_fn: Callable[[TensorDictBase], torch.Tensor] | None = None

@@ -84,6 +84,19 @@ def check_results(results: dict, task: str, seeds: list[int], episodes: int, met
         assert _is_number(timings[key]) and timings[key] >= 0, key
 
 
+@pytest.mark.slow
+def test_smoke_metaworld_reports_both_success_rates(tmp_path):
+    run = _smoke("metaworld_drawer_close", tmp_path, "seeds=[0]", "task.demos=2", "budget.eval_episodes=2",
+                 "logger.backend=none")
+    results = run["results"]
+    for block in [results["expert"], *results["methods"].values()]:
+        assert _is_rate(block["success_rate"]) and _is_rate(block["success_rate_at_end"])
+        assert block["success_rate_at_end"] <= block["success_rate"]
+    for m in results["methods"].values():
+        assert [_is_rate(r["success_rate_at_end"]) for r in m["per_seed"]] == [True]
+    assert results["expert"]["success_rate"] == 1.0  # only successful demonstrations, and the same expert
+
+
 def _comparable(results: dict) -> dict:
     """The results without wall-clock timings."""
     return {k: v for k, v in results.items() if k != "timings_s"}

@@ -195,7 +195,20 @@ def test_the_eight_task_specs_build():
         assert (spec.obs_dim, spec.action_dim, spec.horizon, spec.num_demos) == (39, 4, 500, 50)
         assert spec.action_low.tolist() == [-1.0] * 4 and spec.action_high.tolist() == [1.0] * 4
         assert spec.true_dynamics is None and spec.success_fn is D.success_any_step
+        assert spec.final_success_fn is D.success_at_end
         assert spec.make_expert().module.task == name.removeprefix("metaworld_").replace("_", "-") + "-v3"
+
+
+def test_evaluation_reports_success_at_the_last_step_beside_any_step():
+    from ccil_rl.evaluation import evaluate_policy
+
+    spec = get_task("metaworld_drawer_close")
+    out = evaluate_policy(spec.make_env, spec.make_expert(), episodes=2, max_steps=150, seed=3,
+                          success_fn=spec.success_fn, final_success_fn=spec.final_success_fn)
+    assert len(out["success_at_end"]) == 2 and out["success_rate_at_end"] == sum(out["success_at_end"]) / 2
+    # the flag at the last step implies the flag at some step
+    assert all(a <= b for a, b in zip(out["success_at_end"], out["success"]))
+    assert "success_at_end" not in evaluate_policy(spec.make_env, spec.make_expert(), episodes=1, max_steps=5, seed=3)
 
 
 @pytest.mark.slow

@@ -102,6 +102,18 @@ def test_robustness_figures_get_a_table_and_a_plot(workspace, tmp_path):
     assert (results / "robustness.png").stat().st_size > 0
 
 
+def test_success_at_the_last_step_is_reported_where_measured(workspace):
+    results, _ = workspace
+    loaded = report.load_results(results)
+    assert report.final_success_lines(loaded) == []  # no committed pendulum or drone result measures it
+    r = loaded["pendulum_cont"]
+    for i, block in enumerate([r["expert"], *r["methods"].values()]):
+        block["success_rate_at_end"] = 0.25 * i
+    assert report.final_success_lines({"pendulum_cont": r}) == [
+        "- pendulum_cont: success at the episode's last step (the table counts any step): "
+        "Expert 0%, BC 25%, NoiseBC 50%, CCIL 75%."]
+
+
 def test_bound_selection_gets_a_table_and_a_plot(workspace):
     """A results file carrying dynamics_selection records (dynamics=bound_selection) is reported per task."""
     results, _ = workspace

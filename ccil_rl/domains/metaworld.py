@@ -2,7 +2,7 @@
 
 Success is MetaWorld's own ``success`` flag: an episode succeeds if the flag is set at any of its steps
 (MetaWorld's convention, used as the tasks' ``success_fn``); :func:`success_at_end` gives the stricter
-variant, the flag at the episode's last step.
+variant, the flag at the episode's last step, reported beside it as ``success_rate_at_end``.
 """
 from __future__ import annotations
 
@@ -57,6 +57,7 @@ def _metaworld_task(env_name: str) -> TaskSpec:
         action_low=-torch.ones(mw.ACTION_DIM),
         action_high=torch.ones(mw.ACTION_DIM),
         success_fn=success_any_step,
+        final_success_fn=success_at_end,
         true_dynamics=None,
         kick_velocity="qvel",
         description=f"MetaWorld {env_name} (MT1), scripted expert, 500-step episodes",
