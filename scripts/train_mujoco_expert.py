@@ -4,7 +4,10 @@
 
 Every ``--checkpoint-every`` env steps the whole training state (networks, target networks, optimiser,
 replay buffer, step counters, RNG) is written atomically to ``--checkpoint-dir``; a killed run started
-again with the same arguments continues from there. Every ``--eval-every`` steps the deterministic policy
+again with the same arguments continues from there. The same state without the replay buffer (a few MB) is
+also written to ``--portable-dir``, small enough to commit: on a machine that has only that, training resumes
+from it and refills the buffer with the current policy (``--random-steps`` transitions) before updating again.
+Every ``--eval-every`` steps the deterministic policy
 runs 10 seeded episodes (seeds 10_000+, disjoint from every seed the CCIL experiments use); the best actor so
 far is saved to ``ccil_rl/experts/weights/<task>_sac.pt`` with its return and step count beside it.
 """
@@ -52,6 +55,8 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument("--checkpoint-every", type=int, default=10_000)
     parser.add_argument("--eval-every", type=int, default=20_000)
     parser.add_argument("--checkpoint-dir", type=Path, default=None, help="default: checkpoints/sac_<task>")
+    parser.add_argument("--portable-dir", type=Path, default=None,
+                        help="default: results/experts/sac_training (the buffer-less state, <task>.pt)")
     parser.add_argument("--weights-dir", type=Path, default=None, help="default: ccil_rl/experts/weights")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1)
@@ -73,6 +78,14 @@ def save_checkpoint(directory: Path, state: dict, buffer: ReplayBuffer) -> None:
     shutil.rmtree(old, ignore_errors=True)
 
 
+def save_portable(path: Path, state: dict) -> None:
+    """The training state without its replay buffer, written through a temporary file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    staging = path.with_name(path.name + ".staging")
+    torch.save(state, staging)
+    staging.replace(path)
+
+
 def save_best(path: Path, actor_net: torch.nn.Module, info: dict) -> None:
     save_tensors(path, actor_net.state_dict())
     write_json(path.with_suffix(".json"), info)
@@ -82,6 +95,7 @@ def main() -> None:
     args = parse_args()
     torch.set_num_threads(args.threads)
     ckpt_dir = args.checkpoint_dir or Path("checkpoints") / f"sac_{args.task}"
+    portable = (args.portable_dir or Path("results") / "experts" / "sac_training") / f"{args.task}.pt"
     obs_dim, action_dim = DIMS[args.task]
 
     actor = make_sac_actor(obs_dim, action_dim, args.hidden)
@@ -97,14 +111,17 @@ def main() -> None:
     buffer = ReplayBuffer(storage=LazyTensorStorage(args.buffer_size), batch_size=args.batch_size)
 
     frames, updates, best, history = 0, 0, -float("inf"), []
-    if (ckpt_dir / "state.pt").exists():
-        state = torch.load(ckpt_dir / "state.pt", weights_only=True)
+    full = (ckpt_dir / "state.pt").exists()
+    if full or portable.exists():
+        state = torch.load(ckpt_dir / "state.pt" if full else portable, weights_only=True)
         loss.load_state_dict(state["loss"])
         optimizer.load_state_dict(state["optimizer"])
-        buffer.loads(ckpt_dir / "buffer")
+        if full:
+            buffer.loads(ckpt_dir / "buffer")
         frames, updates, best, history = state["frames"], state["updates"], state["best"], state["history"]
         torch.set_rng_state(state["torch_rng"])
-        print(f"resumed at {frames} env steps ({len(buffer)} transitions)", flush=True)
+        source = f"({len(buffer)} transitions)" if full else f"from {portable}, without its replay buffer"
+        print(f"resumed at {frames} env steps {source}", flush=True)
     else:
         torch.manual_seed(args.seed)
     if frames >= args.total_steps:
@@ -124,7 +141,7 @@ def main() -> None:
     for batch in collector:
         buffer.extend(batch.reshape(-1).cpu())
         frames += batch.numel()
-        if frames >= args.random_steps:
+        if len(buffer) >= args.random_steps:  # the first random steps, or a buffer refilled after a portable resume
             for _ in range(batch.numel()):
                 losses = loss(buffer.sample())
                 total = losses["loss_actor"] + losses["loss_qvalue"] + losses["loss_alpha"]
@@ -156,11 +173,13 @@ def main() -> None:
                     "torch": torch.__version__,
                 })
         if frames % args.checkpoint_every < batch.numel() or frames >= stop_at:
-            save_checkpoint(ckpt_dir, {
+            state = {
                 "loss": loss.state_dict(), "optimizer": optimizer.state_dict(), "frames": frames,
                 "updates": updates, "best": best, "history": history, "torch_rng": torch.get_rng_state(),
                 "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()},
-            }, buffer)
+            }
+            save_checkpoint(ckpt_dir, state, buffer)
+            save_portable(portable, state)
     collector.shutdown()
     print(f"stopped at {frames} env steps, best eval return {best:.1f}", flush=True)
 

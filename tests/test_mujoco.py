@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -112,7 +113,8 @@ def test_sac_training_resumes_from_its_checkpoint(tmp_path):
     common = [sys.executable, str(ROOT / "scripts" / "train_mujoco_expert.py"), "--task", "hopper",
               "--total-steps", "600", "--random-steps", "200", "--frames-per-batch", "200", "--hidden", "32", "32",
               "--buffer-size", "1000", "--batch-size", "32", "--eval-every", "400", "--checkpoint-every", "200",
-              "--checkpoint-dir", str(tmp_path / "ckpt"), "--weights-dir", str(tmp_path / "weights")]
+              "--checkpoint-dir", str(tmp_path / "ckpt"), "--weights-dir", str(tmp_path / "weights"),
+              "--portable-dir", str(tmp_path / "portable")]
     first = subprocess.run(common + ["--stop-after", "400"], capture_output=True, text=True, check=True)
     assert "stopped at 400 env steps" in first.stdout
     state = torch.load(tmp_path / "ckpt" / "state.pt", weights_only=True)
@@ -124,6 +126,24 @@ def test_sac_training_resumes_from_its_checkpoint(tmp_path):
     assert info["env_steps"] == 400 and info["hidden"] == [32, 32]
     third = subprocess.run(common, capture_output=True, text=True, check=True)
     assert "already trained for 600 steps" in third.stdout
+
+
+def test_sac_training_resumes_from_the_portable_state_alone(tmp_path):
+    """Without the full checkpoint (another machine), training continues from the buffer-less state: same step
+    and update counts, and no update until the buffer holds --random-steps transitions of the current policy."""
+    common = [sys.executable, str(ROOT / "scripts" / "train_mujoco_expert.py"), "--task", "hopper",
+              "--total-steps", "800", "--random-steps", "400", "--frames-per-batch", "200", "--hidden", "32", "32",
+              "--buffer-size", "1000", "--batch-size", "32", "--eval-every", "10000", "--checkpoint-every", "200",
+              "--checkpoint-dir", str(tmp_path / "ckpt"), "--weights-dir", str(tmp_path / "weights"),
+              "--portable-dir", str(tmp_path / "portable")]
+    subprocess.run(common + ["--stop-after", "400"], capture_output=True, text=True, check=True)
+    portable = torch.load(tmp_path / "portable" / "hopper.pt", weights_only=True)
+    assert portable["frames"] == 400 and portable["updates"] == 200
+    shutil.rmtree(tmp_path / "ckpt")
+    second = subprocess.run(common, capture_output=True, text=True, check=True)
+    assert "resumed at 400 env steps from" in second.stdout and "without its replay buffer" in second.stdout
+    state = torch.load(tmp_path / "ckpt" / "state.pt", weights_only=True)
+    assert state["frames"] == 800 and state["updates"] == 400  # the batch at 600 only refilled the buffer
 
 
 @pytest.mark.parametrize("task", ["hopper", "halfcheetah", "ant", "walker2d"])
