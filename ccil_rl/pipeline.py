@@ -526,6 +526,16 @@ def environment_info() -> dict:
     return {"torch": torch.__version__, "torchrl": torchrl.__version__, "cpu": cpu, "threads": torch.get_num_threads()}
 
 
+def run_environment(per_seed: list[dict]) -> dict:
+    """This machine's versions, plus the CPU each seed ran on where its file recorded it: seeds resumed or
+    merged from other machines are valid samples but not bit-identical to a rerun here (float kernels differ)."""
+    env = environment_info()
+    recorded = {str(r["seed"]): r["environment"]["cpu"] for r in per_seed if "environment" in r}
+    if recorded:
+        env["seed_cpus"] = recorded
+    return env
+
+
 def run(cfg: DictConfig, run_dir: str | Path) -> dict:
     """Run the pipeline of ``cfg`` in ``run_dir``; return (and write) ``results.json``."""
     validate_config(cfg)
@@ -564,7 +574,8 @@ def run(cfg: DictConfig, run_dir: str | Path) -> dict:
             if cached is None:
                 if not cfg.resume:
                     shutil.rmtree(cache, ignore_errors=True)
-                cached = {"config_hash": digest, **run_seed(cfg, task, demos, seed, run_dir, cache)}
+                cached = {"config_hash": digest, **run_seed(cfg, task, demos, seed, run_dir, cache),
+                          "environment": environment_info()}
                 write_json(seed_file, cached)
             _remove_seed_cache(cache)
         per_seed.append(cached)
@@ -665,7 +676,7 @@ def aggregate(cfg: DictConfig, task: TaskSpec, seeds: list[int], per_seed: list[
         "seeds": seeds,
         "budget": cfg.budget.name,
         "config": OmegaConf.to_container(cfg, resolve=True),
-        "environment": environment_info(),
+        "environment": run_environment(per_seed),
         "demonstrations": {"episodes": int(demos["episode"].unique().numel()), "transitions": int(demos.shape[0])},
         "expert": {"return_mean": _mean(expert_returns), "success_rate": _mean(expert_success), **_rate_at_end(expert_rows)},
         "methods": methods,

@@ -14,7 +14,7 @@ import json
 import re
 import statistics
 import sys
-from collections import Counter
+from collections import Counter, defaultdict
 from pathlib import Path
 
 import matplotlib
@@ -344,9 +344,23 @@ def provenance(results: dict[str, dict]) -> list[str]:
     for name, r in results.items():
         env = r["environment"]
         offset = r["config"]["eval"]["seed_offset"]
-        lines.append(f"| `results/{name}.json` | {env.get('cpu', '?')} | {env.get('torch', '?')} / {env.get('torchrl', '?')} | "
+        lines.append(f"| `results/{name}.json` | {machines(r)} | {env.get('torch', '?')} / {env.get('torchrl', '?')} | "
                      f"{env.get('threads', '?')} | {r['seeds']} (offset {offset}) |")
     return lines
+
+
+def machines(results: dict) -> str:
+    """The CPU the seeds ran on; several, each with its seeds, when they ran on different machines."""
+    env = results["environment"]
+    seed_cpus = env.get("seed_cpus")
+    if not seed_cpus:
+        return env.get("cpu", "?")
+    by_cpu: dict[str, list[str]] = defaultdict(list)
+    for seed in results["seeds"]:
+        by_cpu[seed_cpus.get(str(seed), "unrecorded")].append(str(seed))
+    if len(by_cpu) == 1:
+        return next(iter(by_cpu))
+    return "; ".join(f"{cpu} (seeds {', '.join(seeds)})" for cpu, seeds in by_cpu.items())
 
 
 def plot_returns(results: dict[str, dict], path: Path) -> None:

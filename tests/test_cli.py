@@ -159,6 +159,7 @@ def test_pipeline_is_deterministic(smoke_cont, tmp_path):
     first, second = load(smoke_cont["dir"]), load(other["dir"])
     assert first.pop("timings_s").keys() == second.pop("timings_s").keys()
     assert second == first
+    assert first["environment"]["cpu"] == smoke_cont["results"]["environment"]["seed_cpus"]["1"]
     a, b = smoke_cont["results"], other["results"]
     for name in a["methods"]:
         assert b["methods"][name]["per_seed"] == [r for r in a["methods"][name]["per_seed"] if r["seed"] == 1]

@@ -114,6 +114,18 @@ def test_success_at_the_last_step_is_reported_where_measured(workspace):
         "Expert 0%, BC 25%, NoiseBC 50%, CCIL 75%."]
 
 
+def test_provenance_names_each_machine_with_its_seeds_when_seeds_ran_on_several(workspace):
+    results, _ = workspace
+    r = report.load_results(results)["pendulum_cont"]
+    assert report.machines(r) == r["environment"]["cpu"]  # committed files predate per-seed CPUs
+    r["environment"]["seed_cpus"] = {str(s): "cpu A" for s in r["seeds"]}
+    assert report.machines(r) == "cpu A"
+    r["environment"]["seed_cpus"]["109"] = "cpu B"
+    del r["environment"]["seed_cpus"]["108"]
+    assert report.machines(r) == ("cpu A (seeds 100, 101, 102, 103, 104, 105, 106, 107); unrecorded (seeds 108); "
+                                  "cpu B (seeds 109)")
+
+
 def test_bound_selection_gets_a_table_and_a_plot(workspace):
     """A results file carrying dynamics_selection records (dynamics=bound_selection) is reported per task."""
     results, _ = workspace
