@@ -528,7 +528,7 @@ def environment_info() -> dict:
 
 def run_environment(per_seed: list[dict]) -> dict:
     """This machine's versions, plus the CPU each seed ran on where its file recorded it: seeds resumed or
-    merged from other machines are valid samples but not bit-identical to a rerun here (float kernels differ)."""
+    merged from other machines are valid samples but need not be bit-identical to a rerun here (float kernels differ)."""
     env = environment_info()
     recorded = {str(r["seed"]): r["environment"]["cpu"] for r in per_seed if "environment" in r}
     if recorded:
