@@ -425,12 +425,19 @@ def measure_robustness(
     cfg: DictConfig, task: TaskSpec, policies: dict[str, torch.nn.Module], labels: TensorDictBase | None,
     model: ResidualDynamics | None, demos: TensorDictBase, eval_seed: int,
 ) -> tuple[dict, dict | None]:
-    """The robustness figures of one seed and, where the task's true dynamics are known, its labels' certificate."""
-    figures, certificate = robustness_figures(cfg, task, policies, labels, eval_seed), None
-    if labels is not None and model is not None and task.true_dynamics is not None:
-        certificate = label_certificates(labels, demos, model, task.true_dynamics, mode=cfg.labels.mode,
-                                         solver=cfg.labels.solver)
-    return figures, certificate
+    """The robustness figures of one seed and its labels' certificate (None where it cannot be checked)."""
+    return robustness_figures(cfg, task, policies, labels, eval_seed), certify_labels(cfg, task, labels, model, demos)
+
+
+def certify_labels(cfg: DictConfig, task: TaskSpec, labels: TensorDictBase | None, model: ResidualDynamics | None,
+                   demos: TensorDictBase) -> dict | None:
+    """The Theorem 4.2/4.3 check of a seed's labels where the truth is reachable: the true dynamics, or a
+    simulator set to each state (Lipschitz figures by finite differences); None elsewhere."""
+    truth = task.true_dynamics or task.oracle_dynamics
+    if labels is None or model is None or truth is None:
+        return None
+    return label_certificates(labels, demos, model, truth, mode=cfg.labels.mode, solver=cfg.labels.solver,
+                              differentiable=task.true_dynamics is not None)
 
 
 def certificate_fraction(label_rows: list[dict]) -> float | None:

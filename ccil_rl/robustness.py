@@ -10,7 +10,9 @@
   error at that label, computed from local figures at its expert point, checked against the error measured
   with the task's true dynamics. The Lipschitz constants are power-iteration estimates at the expert point,
   not certified over a neighbourhood; where the true dynamics are discontinuous near a label (the pendulum's
-  wall), the local constants miss the jump and the bound can fail — the check reports how often.
+  wall), the local constants miss the jump and the bound can fail — the check reports how often. A simulator
+  without gradients (MuJoCo reset to each state) gets its constants from central finite differences instead;
+  contacts make it nonsmooth, so there the check is an observation, not a guarantee.
 """
 from __future__ import annotations
 
@@ -68,6 +70,25 @@ def _local_norm(fn: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, ite
     return jacobian_spectral_norm(fn, x, iterations=iterations, generator=torch.Generator().manual_seed(0))
 
 
+def finite_difference_norm(fn: Callable[..., torch.Tensor], x: torch.Tensor, *fixed: torch.Tensor,
+                           step: float = 1e-3, chunk: int = 1024) -> torch.Tensor:
+    """Per-row ``‖∂fn(x, *fixed)/∂x‖₂`` from the central-difference Jacobian: ``fn`` needs no gradients (a
+    simulator) and is called on all ``2·n`` perturbed copies of ``chunk`` rows at a time (``fixed`` repeated to
+    match). NaN where ``fn`` does not determine a row."""
+    if x.shape[0] > chunk:
+        return torch.cat([finite_difference_norm(fn, x[i:i + chunk], *(f[i:i + chunk] for f in fixed), step=step, chunk=chunk)
+                          for i in range(0, x.shape[0], chunk)])
+    rows, n = x.shape
+    offsets = step * torch.eye(n, dtype=x.dtype)
+    probes = torch.cat([x[:, None, :] + offsets, x[:, None, :] - offsets], dim=1).reshape(rows * 2 * n, n)
+    out = fn(probes, *(f.repeat_interleave(2 * n, dim=0) for f in fixed)).reshape(rows, 2, n, -1)
+    jacobian = ((out[:, 0] - out[:, 1]) / (2 * step)).transpose(1, 2)  # rows × outputs × inputs
+    norms = torch.full((rows,), float("nan"), dtype=jacobian.dtype)
+    known = torch.isfinite(jacobian).flatten(1).all(dim=1)
+    norms[known] = torch.linalg.matrix_norm(jacobian[known], ord=2)
+    return norms
+
+
 def label_certificates(
     labels: TensorDictBase,
     demos: TensorDictBase,
@@ -77,6 +98,7 @@ def label_certificates(
     mode: str,
     solver: str,
     iterations: int = 10,
+    differentiable: bool = True,
 ) -> dict:
     """Theorem 4.2 (BackTrack) or 4.3 (DisturbedAction) bounds for every accepted label, against the truth.
 
@@ -89,11 +111,14 @@ def label_certificates(
     - DisturbedAction: ``K_a·‖Δ‖ + (1 + K_s)·‖s^G − s*‖ + ε_opt`` with ``Δ = a^G − a*`` and ``ε_opt`` the
       label's root residual; the per-label ``‖s^G − s*‖`` replaces ``ε_rej``, which bounds it.
 
-    ``K̂_s``, ``K_s``, ``K_a`` are local state / action Lipschitz figures of ``f̂`` and ``f`` at ``(s*, a*)``.
+    ``K̂_s``, ``K_s``, ``K_a`` are local state / action Lipschitz figures of ``f̂`` and ``f`` at ``(s*, a*)``:
+    by power iteration through autograd, or, with ``differentiable=False`` (``next_state`` is a simulator), by
+    :func:`finite_difference_norm`. Labels whose truth ``next_state`` does not determine (NaN rows) are left
+    out of the check and counted in ``undetermined``.
     """
     accepted = labels[labels["accepted"]]
     if accepted.shape[0] == 0:
-        return {"labels": 0, "within_bound_fraction": None, "bound": _distribution(torch.empty(0)),
+        return {"labels": 0, "undetermined": 0, "within_bound_fraction": None, "bound": _distribution(torch.empty(0)),
                 "measured": _distribution(torch.empty(0))}
     # local figures once per expert point (DisturbedAction makes several labels per point)
     points, per_label = accepted["source_index"].unique(return_inverse=True)
@@ -104,29 +129,41 @@ def label_certificates(
     with torch.no_grad():
         measured = (true_residual(s_g, a_g) - model.residual(s_g, a_g)).norm(dim=-1)
         gap = (s_g - s_star).norm(dim=-1)
-    k_true_state = _local_norm(lambda s: true_residual(s, a_point), s_point, iterations)[per_label]
+    if differentiable:
+        k_true_state = _local_norm(lambda s: true_residual(s, a_point), s_point, iterations)[per_label]
+    else:
+        k_true_state = finite_difference_norm(true_residual, s_point, a_point)[per_label]
     if mode == "backtrack":
         with torch.no_grad():
             eps = (model.residual(s_point, a_point) - true_residual(s_point, a_point)).norm(dim=-1)[per_label]
         k_model = model.state_jacobian_norm(s_point, a_point, iterations=iterations)[per_label]
         extra = k_model * gap if solver == "explicit" else torch.zeros_like(gap)
         bound = eps + (k_model + k_true_state) * gap + extra
-        figures = {"epsilon_mean": float(eps.mean()), "model_state_lipschitz_mean": float(k_model.mean())}
+        figures = {"epsilon_mean": eps, "model_state_lipschitz_mean": k_model}
     else:
-        k_true_action = _local_norm(lambda a: true_residual(s_point, a), a_point, iterations)[per_label]
+        k_true_action = (_local_norm(lambda a: true_residual(s_point, a), a_point, iterations) if differentiable
+                         else finite_difference_norm(lambda a, s: true_residual(s, a), a_point, s_point))[per_label]
         with torch.no_grad():
             root_residual = (s_g + model.residual(s_g, a_g) - accepted["target_observation"]).norm(dim=-1)
         delta = (a_g - a_star).norm(dim=-1)
         bound = k_true_action * delta + (1 + k_true_state) * gap + root_residual
-        figures = {"true_action_lipschitz_mean": float(k_true_action.mean()), "delta_mean": float(delta.mean()),
-                   "root_residual_mean": float(root_residual.mean())}
+        figures = {"true_action_lipschitz_mean": k_true_action, "delta_mean": delta,
+                   "root_residual_mean": root_residual}
+    known = torch.isfinite(measured) & torch.isfinite(bound)
+    measured, bound = measured[known], bound[known]
     return {
         "theorem": "4.2" if mode == "backtrack" else "4.3",
-        "labels": int(accepted.shape[0]),
-        "within_bound_fraction": float((measured <= bound).float().mean()),
+        "labels": int(known.sum()),
+        "undetermined": int((~known).sum()),
+        "within_bound_fraction": float((measured <= bound).float().mean()) if known.any() else None,
         "measured": _distribution(measured),
         "bound": _distribution(bound),
-        "distance_mean": float(gap.mean()),
-        "true_state_lipschitz_mean": float(k_true_state.mean()),
-        **figures,
+        "distance_mean": float(gap[known].mean()) if known.any() else None,
+        "true_state_lipschitz_mean": float(k_true_state[known].mean()) if known.any() else None,
+        "true_lipschitz_from": "autograd" if differentiable else "central finite differences of the simulator",
+        **{key: _finite_mean(value, known) for key, value in figures.items()},
     }
+
+
+def _finite_mean(per_label: torch.Tensor, known: torch.Tensor) -> float | None:
+    return float(per_label[known].mean()) if known.any() else None

@@ -6,9 +6,10 @@ For every seed of the results file it loads the run's policies (``seed<N>_<metho
 regenerates the seed's labels (deterministic given the model and the seed) and checks that their counts and
 distances match the ones recorded when the run was made, then measures what ``robustness.enabled=true``
 measures during a run (``ccil_rl.robustness``: label-action error, perturbation and kick sweeps on the
-evaluation seeds, label certificates where the task has true dynamics). The figures are added to the per-seed
+evaluation seeds, label certificates where the truth is reachable). The figures are added to the per-seed
 files and to the aggregate results file, all written at the end, so a seed whose labels do not match the
-recorded ones stops the script with nothing changed; nothing else in the files changes.
+recorded ones stops the script with nothing changed; nothing else in the files changes. With
+``--only-certificates`` it adds the label certificates alone, to a run that measured its robustness without them.
 """
 from __future__ import annotations
 
@@ -27,7 +28,8 @@ from ccil_rl.config import Config
 from ccil_rl.data.demos import load_demonstrations
 from ccil_rl.modules.dynamics import ResidualDynamics
 from ccil_rl.modules.policy import make_bc_policy
-from ccil_rl.pipeline import aggregate_robustness, certificate_fraction, generate_labels, measure_robustness
+from ccil_rl.pipeline import (aggregate_robustness, certificate_fraction, certify_labels, generate_labels,
+                              measure_robustness)
 from ccil_rl.tasks import get_task
 
 
@@ -55,6 +57,8 @@ def main() -> None:
     parser.add_argument("--results", type=Path, required=True, help="the aggregate results file to extend")
     parser.add_argument("--raw", type=Path, default=None, help="folder of its per-seed files (seed<N>.json)")
     parser.add_argument("--episodes", type=int, default=None, help="episodes per level (default: the schema's)")
+    parser.add_argument("--only-certificates", action="store_true",
+                        help="check the labels against their bounds; leave the recorded robustness figures alone")
     args = parser.parse_args()
     results = json.loads(args.results.read_text())
     cfg = OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.create(results["config"]))
@@ -68,8 +72,6 @@ def main() -> None:
     for seed in tqdm(results["seeds"], desc=f"robustness of {task.name}"):
         seed_file = args.raw / f"seed{seed}.json" if args.raw else None
         seed_result = json.loads(seed_file.read_text()) if seed_file else {"seed": seed}
-        policies = {m: load_policy(args.run_dir / f"seed{seed}_{m}.pt", cfg, task, demos["observation"])
-                    for m in results["methods"]}
         labels, model = None, None
         dynamics_file = args.run_dir / f"seed{seed}_dynamics.pt"
         if dynamics_file.exists() and cfg.labels.dynamics == "learned":
@@ -79,14 +81,22 @@ def main() -> None:
             model.requires_grad_(False)
             labels, stats = generate_labels(demos, cfg.labels, task, model=model, seed=seed)
             check_labels(results["labels"]["per_seed"][results["seeds"].index(seed)], stats, seed)
-        seed_result["robustness"], certificate = measure_robustness(
-            cfg, task, policies, labels, model, demos, cfg.eval.seed_offset + seed)
+        if args.only_certificates:
+            certificate = certify_labels(cfg, task, labels, model, demos)
+        else:
+            policies = {m: load_policy(args.run_dir / f"seed{seed}_{m}.pt", cfg, task, demos["observation"])
+                        for m in results["methods"]}
+            seed_result["robustness"], certificate = measure_robustness(
+                cfg, task, policies, labels, model, demos, cfg.eval.seed_offset + seed)
         if certificate is not None:
             seed_result.setdefault("labels", {})["certificate"] = certificate
             results["labels"]["per_seed"][results["seeds"].index(seed)]["certificate"] = certificate
         per_seed.append(seed_result)
-    results["robustness"] = aggregate_robustness(per_seed)
-    results["robustness"]["measured_after_the_run"] = "scripts/robustness_of_run.py on the run's saved policies and models"
+    if args.only_certificates:
+        results["labels"]["certificates_checked_after_the_run"] = "scripts/robustness_of_run.py --only-certificates"
+    else:
+        results["robustness"] = aggregate_robustness(per_seed)
+        results["robustness"]["measured_after_the_run"] = "scripts/robustness_of_run.py on the run's saved policies and models"
     fraction = certificate_fraction(results["labels"]["per_seed"])
     if fraction is not None:
         results["labels"]["certificate_within_bound_fraction"] = fraction

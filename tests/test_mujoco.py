@@ -186,3 +186,25 @@ def test_labels_of_a_mujoco_task_get_oracle_errors_from_the_simulator():
     _, stats = generate_labels(demos, lcfg, task, model=model, seed=0)
     assert 0 < stats["oracle_labels"] <= stats["accepted"]
     assert stats["oracle_label_error_mean"] > 0 and stats["oracle_label_error_quantiles"]["max"] >= stats["oracle_label_error_mean"]
+
+
+def test_mujoco_labels_get_a_certificate_from_finite_differences_of_the_simulator():
+    """With no gradients through MuJoCo, the truth's local Lipschitz figures come from central differences of
+    the simulator; every determined label gets a finite bound and the clipped rows are counted apart."""
+    from ccil_rl.modules.dynamics import ResidualDynamics
+    from ccil_rl.pipeline import generate_labels
+    from ccil_rl.robustness import label_certificates
+
+    task = get_task("hopper")
+    demos = load_demonstrations(paper_data_path("hopper"))[:200]
+    model = ResidualDynamics(11, 3, hidden=(32,)).fit_normalization(demos).requires_grad_(False)
+    lcfg = OmegaConf.create({"dynamics": "learned", "mode": "backtrack", "solver": "explicit", "num_draws": 1,
+                             "action_noise": 0.0, "tolerance": 1e-5, "max_iterations": 10, "max_distance": None,
+                             "error_quantile": None})
+    labels, stats = generate_labels(demos, lcfg, task, model=model, seed=0)
+    cert = label_certificates(labels, demos, model, task.oracle_dynamics, mode="backtrack", solver="explicit",
+                              differentiable=False)
+    assert cert["true_lipschitz_from"] == "central finite differences of the simulator"
+    assert cert["labels"] + cert["undetermined"] == stats["accepted"] and cert["labels"] > 0
+    assert 0.0 <= cert["within_bound_fraction"] <= 1.0
+    assert cert["true_state_lipschitz_mean"] > 0 and cert["bound"]["max"] < float("inf")

@@ -79,6 +79,33 @@ def test_labels_of_a_continuous_system_stay_within_their_certificate(linear_mode
     assert 0 < cert["measured"]["mean"] <= cert["bound"]["mean"]
 
 
+def test_finite_differences_give_the_jacobian_norm_that_autograd_gives():
+    from ccil_rl.robustness import finite_difference_norm
+    from ccil_rl.modules.lipschitz import jacobian_spectral_norm
+
+    g = torch.Generator().manual_seed(0)
+    W, x, a = torch.randn(4, 3, generator=g, dtype=torch.float64), torch.randn(50, 3, generator=g, dtype=torch.float64), \
+        torch.randn(50, 1, generator=g, dtype=torch.float64)
+    fn = lambda s, u: torch.tanh(s @ W.T) * (1 + u)
+    reference = jacobian_spectral_norm(lambda s: fn(s, a), x, iterations=200, generator=g)
+    assert torch.allclose(finite_difference_norm(fn, x, a, chunk=7), reference, rtol=1e-5)
+    undetermined = lambda s, u: torch.where(s[:, :1] > 0, fn(s, u), float("nan"))
+    norms = finite_difference_norm(undetermined, x, a)
+    assert torch.isnan(norms[x[:, 0] > 0.01]).sum() == 0 and torch.isnan(norms[x[:, 0] < -0.01]).all()
+
+
+def test_the_certificate_of_a_gradient_free_truth_matches_the_autograd_one(linear_model):
+    model, demos, next_state = linear_model
+    labels = CorrectiveLabeler(model, mode="backtrack", solver="fixed_point")(demos)
+    exact = label_certificates(labels, demos, model, next_state, mode="backtrack", solver="fixed_point")
+    no_grad = lambda s, a: next_state(s.detach(), a.detach())
+    fd = label_certificates(labels, demos, model, no_grad, mode="backtrack", solver="fixed_point", differentiable=False)
+    assert fd["true_lipschitz_from"] == "central finite differences of the simulator" and exact["true_lipschitz_from"] == "autograd"
+    assert fd["labels"] == exact["labels"] and fd["undetermined"] == 0
+    assert fd["true_state_lipschitz_mean"] == pytest.approx(exact["true_state_lipschitz_mean"], rel=1e-3)
+    assert fd["within_bound_fraction"] == pytest.approx(exact["within_bound_fraction"], abs=0.01)
+
+
 def test_a_discontinuity_between_a_label_and_its_expert_point_breaks_the_certificate(linear_model):
     model, demos, next_state = linear_model
     labels = CorrectiveLabeler(model, mode="backtrack", solver="fixed_point")(demos)
@@ -144,3 +171,19 @@ def test_robustness_of_a_finished_run_from_its_saved_policies(tmp_path):
     assert results["labels"]["per_seed"][0]["certificate"]["labels"] == results["labels"]["accepted"]
     seed = json.loads((run_dir / "seeds" / "seed0.json").read_text())
     assert seed["robustness"]["perturbation"]["bc"]["kick_levels"] == [0.0, 0.3, 1.0, 3.0]
+
+    # certificates alone: the robustness figures stay as recorded
+    for r in (results, seed):
+        r["labels"].pop("certificate", None), r["labels"].pop("certificate_within_bound_fraction", None)
+    results["labels"]["per_seed"][0].pop("certificate")
+    (run_dir / "results.json").write_text(json.dumps(results))
+    (run_dir / "seeds" / "seed0.json").write_text(json.dumps(seed))
+    again = subprocess.run([sys.executable, str(REPO_ROOT / "scripts" / "robustness_of_run.py"), str(run_dir),
+                            "--results", str(run_dir / "results.json"), "--raw", str(run_dir / "seeds"),
+                            "--only-certificates"], cwd=REPO_ROOT, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr[-3000:]
+    certified = json.loads((run_dir / "results.json").read_text())
+    assert certified["robustness"] == results["robustness"]
+    assert certified["labels"]["per_seed"][0]["certificate"]["labels"] == results["labels"]["accepted"]
+    assert 0.0 <= certified["labels"]["certificate_within_bound_fraction"] <= 1.0
+    assert json.loads((run_dir / "seeds" / "seed0.json").read_text())["labels"]["certificate"]["theorem"] == "4.3"
