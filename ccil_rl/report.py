@@ -226,6 +226,30 @@ def robustness_table(results: dict[str, dict]) -> list[str]:
     return lines
 
 
+def certificate_table(results: dict[str, dict]) -> list[str]:
+    """Per task, how the labels' errors under the truth compare with their Theorem 4.2/4.3 bounds: the share
+    within, and both distributions (per-seed quantiles averaged over seeds), so a loose bound shows as loose."""
+    rows = {name: [s["certificate"] for s in r["labels"].get("per_seed", []) if s.get("certificate", {}).get("labels")]
+            for name, r in results.items()}
+    rows = {name: certs for name, certs in rows.items() if certs}
+    if not rows:
+        return []
+    lines = ["Label certificates: per seed, every accepted label's model error under the true dynamics against its "
+             "theorem's bound (`ccil_rl.robustness.label_certificates`); quantiles are per seed, averaged over seeds. "
+             "Undetermined: labels whose true next state the simulator cannot give (a velocity at the observation's clip).",
+             "", "| task | theorem | labels checked | undetermined | within bound | error p50 / p90 | bound p50 / p90 | "
+             "truth's Lipschitz figures |", "|---|---|---|---|---|---|---|---|"]
+    for name, certs in rows.items():
+        mean = lambda part, q: statistics.fmean(c[part][q] for c in certs)
+        source = {c.get("true_lipschitz_from", "autograd") for c in certs}
+        lines.append(f"| {results[name]['task']} | {certs[0]['theorem']} | {sum(c['labels'] for c in certs)} | "
+                     f"{sum(c.get('undetermined', 0) for c in certs)} | "
+                     f"{_pct(statistics.fmean(c['within_bound_fraction'] for c in certs))} | "
+                     f"{mean('measured', 'p50'):.2g} / {mean('measured', 'p90'):.2g} | "
+                     f"{mean('bound', 'p50'):.2g} / {mean('bound', 'p90'):.2g} | {', '.join(sorted(source))} |")
+    return lines
+
+
 def save_figure(fig: plt.Figure, path: Path) -> None:
     """Write ``fig`` as a PNG without a timestamp (reruns give identical files) and free it."""
     fig.tight_layout()
@@ -462,6 +486,9 @@ def full_report(results: dict[str, dict], directory: Path, has_normalised: bool)
     robustness = robustness_table(results)
     if robustness:
         lines += ["## Robustness", "", *robustness, "", "![robustness](robustness.png)", ""]
+    certificates = certificate_table(results)
+    if certificates:
+        lines += ["### Label certificates", "", *certificates, ""]
     lines += ["## Provenance", "", "Each results file holds its resolved config, budget, seeds, package versions "
               "and machine.", "", *provenance(results), ""]
     return "\n".join(lines)

@@ -126,6 +126,21 @@ def test_provenance_names_each_machine_with_its_seeds_when_seeds_ran_on_several(
                                   "cpu B (seeds 109)")
 
 
+def test_certificates_get_a_table_with_both_distributions(workspace):
+    results, _ = workspace
+    loaded = report.load_results(results)
+    r = loaded["pendulum_cont"]
+    certs = [s["certificate"] for s in r["labels"]["per_seed"]]
+    for c, bound in zip(certs, range(len(certs))):
+        c["bound"]["p50"], c["measured"]["p50"] = float(bound), 0.5
+    certs[0]["undetermined"], certs[0]["true_lipschitz_from"] = 7, "central finite differences of the simulator"
+    lines = report.certificate_table({"pendulum_cont": r})
+    assert lines[-1].startswith(f"| pendulum_cont | 4.3 | {sum(c['labels'] for c in certs)} | 7 | ")
+    assert " 0.5 / " in lines[-1] and " 4.5 / " in lines[-1]  # bound p50 averaged over the ten seeds: 0..9
+    assert lines[-1].endswith("| autograd, central finite differences of the simulator |")
+    assert report.certificate_table({"metaworld": {**r, "labels": {"per_seed": [{"accepted": 3}]}}}) == []
+
+
 def test_bound_selection_gets_a_table_and_a_plot(workspace):
     """A results file carrying dynamics_selection records (dynamics=bound_selection) is reported per task."""
     results, _ = workspace
