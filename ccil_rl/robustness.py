@@ -55,11 +55,21 @@ def perturbation_sweep(evaluate: Callable[[str, float], dict], levels: dict[str,
     """Mean return (and success rate) at each level of each kind of perturbation, one kind at a time.
 
     ``levels`` maps a kind (``observation``, ``action``, ``kick``) to its sizes; ``evaluate(kind, size)``
-    evaluates the policy once under that perturbation.
+    evaluates the policy once under that perturbation. Size 0 is the same unperturbed evaluation for every
+    kind, so it runs once and serves them all.
     """
     sweep: dict = {}
+    unperturbed: list[dict] = []
+
+    def measure(kind: str, size: float) -> dict:
+        if size != 0:
+            return evaluate(kind, size)
+        if not unperturbed:
+            unperturbed.append(evaluate(kind, size))
+        return unperturbed[0]
+
     for kind, sizes in levels.items():
-        rows = [evaluate(kind, size) for size in sizes]
+        rows = [measure(kind, size) for size in sizes]
         sweep[f"{kind}_levels"] = list(sizes)
         sweep[f"{kind}_return_mean"] = [r["return_mean"] for r in rows]
         sweep[f"{kind}_success_rate"] = [r["success_rate"] for r in rows]

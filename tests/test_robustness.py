@@ -44,11 +44,11 @@ def test_the_perturbation_sweep_varies_one_kind_at_a_time():
         calls.append((kind, size))
         return {"return_mean": -size, "success_rate": None}
 
-    sweep = perturbation_sweep(evaluate, {"observation": [0.0, 0.1], "kick": [1.0]})
-    assert calls == [("observation", 0.0), ("observation", 0.1), ("kick", 1.0)]
+    sweep = perturbation_sweep(evaluate, {"observation": [0.0, 0.1], "kick": [0.0, 1.0]})
+    assert calls == [("observation", 0.0), ("observation", 0.1), ("kick", 1.0)]  # size 0 is measured once
     assert sweep == {"observation_levels": [0.0, 0.1], "observation_return_mean": [0.0, -0.1],
                      "observation_success_rate": [None, None],
-                     "kick_levels": [1.0], "kick_return_mean": [-1.0], "kick_success_rate": [None]}
+                     "kick_levels": [0.0, 1.0], "kick_return_mean": [0.0, -1.0], "kick_success_rate": [None, None]}
 
 
 @pytest.fixture(scope="module")
