@@ -48,8 +48,10 @@ def load_results(directory: Path) -> dict[str, dict]:
 
 
 def load_reference(directory: Path, name: str) -> dict | None:
+    """The random-policy reference of ``name``; None when absent or still missing seeds (``--seeds`` runs)."""
     path = directory / "references" / f"{name}.json"
-    return json.loads(path.read_text()) if path.exists() else None
+    reference = json.loads(path.read_text()) if path.exists() else None
+    return None if reference is None or reference.get("seeds_missing") else reference
 
 
 def expert_score(result: dict) -> tuple[float | None, str]:

@@ -81,6 +81,24 @@ def test_random_reference_policy_stays_in_the_box_and_is_seeded():
     assert (a >= low).all() and (a <= high).all() and a[:, 1].max() > 2.5
 
 
+def test_references_measured_seed_by_seed_merge_into_the_full_reference(workspace, tmp_path):
+    from ccil_rl import references
+
+    results, _ = workspace
+    r = report.load_results(results)["pendulum_cont"]
+    r["seeds"], r["config"]["budget"]["eval_episodes"] = [100, 101, 102], 2
+    full = references.measure_random_reference(r)
+    out = tmp_path / "references" / "pendulum_cont.json"
+    partial = references.merge_into(out, r, references.measure_random_reference(r, [102]))
+    assert partial["seeds_missing"] == [100, 101]
+    assert report.load_reference(tmp_path, "pendulum_cont") is None  # never normalise with a partial reference
+    merged = references.merge_into(out, r, references.measure_random_reference(r, [101, 100]))
+    assert merged == full and report.load_reference(tmp_path, "pendulum_cont") == full
+    source = tmp_path / "pendulum_cont.json"
+    source.write_text(json.dumps(r))
+    assert references.main([str(source), "--seeds", "7"]) == 2
+
+
 def test_robustness_figures_get_a_table_and_a_plot(workspace, tmp_path):
     """A results file carrying robustness figures (as written with robustness.enabled=true) is reported."""
     results, readme = workspace
