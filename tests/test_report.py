@@ -123,7 +123,8 @@ def test_robustness_figures_get_a_table_and_a_plot(workspace, tmp_path):
 def test_success_at_the_last_step_is_reported_where_measured(workspace):
     results, _ = workspace
     loaded = report.load_results(results)
-    assert report.final_success_lines(loaded) == []  # no committed pendulum or drone result measures it
+    others = {name: r for name, r in loaded.items() if not name.startswith("metaworld")}
+    assert report.final_success_lines(others) == []  # no pendulum, drone, racing or MuJoCo result measures it
     r = loaded["pendulum_cont"]
     for i, block in enumerate([r["expert"], *r["methods"].values()]):
         block["success_rate_at_end"] = 0.25 * i
