@@ -67,7 +67,8 @@ def reference_document(results: dict, per_seed: list[dict]) -> dict:
         "return_mean": sum(p["return_mean"] for p in rows) / len(rows),
         "per_seed": rows,
     }
-    missing = [s for s in results["seeds"] if s not in {p["seed"] for p in rows}]
+    measured = {p["seed"] for p in rows}
+    missing = [s for s in results["seeds"] if s not in measured]
     return {**document, "seeds_missing": missing} if missing else document
 
 

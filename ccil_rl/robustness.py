@@ -139,10 +139,13 @@ def label_certificates(
     with torch.no_grad():
         measured = (true_residual(s_g, a_g) - model.residual(s_g, a_g)).norm(dim=-1)
         gap = (s_g - s_star).norm(dim=-1)
-    if differentiable:
-        k_true_state = _local_norm(lambda s: true_residual(s, a_point), s_point, iterations)[per_label]
-    else:
-        k_true_state = finite_difference_norm(true_residual, s_point, a_point)[per_label]
+    def true_norm(fn: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], x: torch.Tensor, fixed: torch.Tensor):
+        """Per expert point ``‖∂fn(x, fixed)/∂x‖₂``, repeated for each of its labels."""
+        if differentiable:
+            return _local_norm(lambda v: fn(v, fixed), x, iterations)[per_label]
+        return finite_difference_norm(fn, x, fixed)[per_label]
+
+    k_true_state = true_norm(true_residual, s_point, a_point)
     if mode == "backtrack":
         with torch.no_grad():
             eps = (model.residual(s_point, a_point) - true_residual(s_point, a_point)).norm(dim=-1)[per_label]
@@ -151,8 +154,7 @@ def label_certificates(
         bound = eps + (k_model + k_true_state) * gap + extra
         figures = {"epsilon_mean": eps, "model_state_lipschitz_mean": k_model}
     else:
-        k_true_action = (_local_norm(lambda a: true_residual(s_point, a), a_point, iterations) if differentiable
-                         else finite_difference_norm(lambda a, s: true_residual(s, a), a_point, s_point))[per_label]
+        k_true_action = true_norm(lambda a, s: true_residual(s, a), a_point, s_point)
         with torch.no_grad():
             root_residual = (s_g + model.residual(s_g, a_g) - accepted["target_observation"]).norm(dim=-1)
         delta = (a_g - a_star).norm(dim=-1)
@@ -168,10 +170,9 @@ def label_certificates(
         "within_bound_fraction": float((measured <= bound).float().mean()) if known.any() else None,
         "measured": _distribution(measured),
         "bound": _distribution(bound),
-        "distance_mean": float(gap[known].mean()) if known.any() else None,
-        "true_state_lipschitz_mean": float(k_true_state[known].mean()) if known.any() else None,
         "true_lipschitz_from": "autograd" if differentiable else "central finite differences of the simulator",
-        **{key: _finite_mean(value, known) for key, value in figures.items()},
+        **{key: _finite_mean(value, known)
+           for key, value in {"distance_mean": gap, "true_state_lipschitz_mean": k_true_state, **figures}.items()},
     }
 
 

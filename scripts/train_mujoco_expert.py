@@ -78,14 +78,6 @@ def save_checkpoint(directory: Path, state: dict, buffer: ReplayBuffer) -> None:
     shutil.rmtree(old, ignore_errors=True)
 
 
-def save_portable(path: Path, state: dict) -> None:
-    """The training state without its replay buffer, written through a temporary file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    staging = path.with_name(path.name + ".staging")
-    torch.save(state, staging)
-    staging.replace(path)
-
-
 def save_best(path: Path, actor_net: torch.nn.Module, info: dict) -> None:
     save_tensors(path, actor_net.state_dict())
     write_json(path.with_suffix(".json"), info)
@@ -179,7 +171,7 @@ def main() -> None:
                 "args": {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()},
             }
             save_checkpoint(ckpt_dir, state, buffer)
-            save_portable(portable, state)
+            save_tensors(portable, state)  # the same state without the buffer
     collector.shutdown()
     print(f"stopped at {frames} env steps, best eval return {best:.1f}", flush=True)
 
