@@ -59,7 +59,7 @@ from ccil_rl.stats import paired_permutation_test, summarize
 from ccil_rl.data.loaders import load_d4rl, load_minari, load_release_pickle
 from ccil_rl.datasets import paper_data_path
 from ccil_rl.tasks import TASKS, TaskSpec, get_task
-from ccil_rl.training import STEPS_PER_ITERATION, make_offline_trainer
+from ccil_rl.training import STEPS_PER_ITERATION, flush_denormals, make_offline_trainer
 from ccil_rl.transforms import StateKick, StateNoise
 
 RESULTS_VERSION = 1
@@ -106,21 +106,11 @@ def prepare_demonstrations(cfg: DictConfig, task: TaskSpec) -> TensorDictBase:
 
 
 # ------------------------------------------------------------------------------------------- dynamics
-def train_dynamics(
-    train: TensorDictBase,
-    validation: TensorDictBase,
-    dcfg: DictConfig,
-    *,
-    seed: int,
-    max_steps: int | None = None,
-    logger: Logger | None = None,
-    progress: bool = True,
-    checkpoint_dir: Path | None = None,
-    checkpoint_every: int = 1000,
-) -> tuple[ResidualDynamics, dict]:
-    """Fit a :class:`ResidualDynamics` with :class:`DynamicsLoss` through a TorchRL Trainer; return it and
-    its figures (validation error ε in raw units, Lipschitz bound and local Jacobian norms)."""
-    torch.manual_seed(seed)
+def make_dynamics_training(
+    train: TensorDictBase, dcfg: DictConfig
+) -> tuple[ResidualDynamics, DynamicsLoss, SpectralProjection | None]:
+    """The model of ``dcfg`` (normalised on ``train``), its :class:`DynamicsLoss` and, for the spectral option,
+    the projection to apply after every optimiser step."""
     obs_dim, act_dim = train["observation"].shape[-1], train["action"].shape[-1]
     model = ResidualDynamics(obs_dim, act_dim, tuple(dcfg.hidden), dcfg.activation).fit_normalization(train)
     slack = SlackNetwork(obs_dim) if dcfg.continuity == "slack" else None
@@ -137,8 +127,27 @@ def train_dynamics(
         slack_cost=dcfg.slack_cost,
         slack_penalty=dcfg.slack_penalty,
     )
-    steps = _optim_steps(dcfg.epochs, train.shape[0], dcfg.batch_size, max_steps)
     projection = SpectralProjection(model.net, dcfg.spectral_cap) if dcfg.continuity == "spectral" else None
+    return model, loss, projection
+
+
+def train_dynamics(
+    train: TensorDictBase,
+    validation: TensorDictBase,
+    dcfg: DictConfig,
+    *,
+    seed: int,
+    max_steps: int | None = None,
+    logger: Logger | None = None,
+    progress: bool = True,
+    checkpoint_dir: Path | None = None,
+    checkpoint_every: int = 1000,
+) -> tuple[ResidualDynamics, dict]:
+    """Fit a :class:`ResidualDynamics` with :class:`DynamicsLoss` through a TorchRL Trainer; return it and
+    its figures (validation error ε in raw units, Lipschitz bound and local Jacobian norms)."""
+    torch.manual_seed(seed)
+    model, loss, projection = make_dynamics_training(train, dcfg)
+    steps = _optim_steps(dcfg.epochs, train.shape[0], dcfg.batch_size, max_steps)
     trainer = make_offline_trainer(
         loss,
         make_buffer(train, keys=DYNAMICS_KEYS),
@@ -552,6 +561,7 @@ def run(cfg: DictConfig, run_dir: str | Path) -> dict:
                           f"{', '.join(sorted(n for n, t in TASKS.items() if t.animate is not None))})")
     if cfg.threads is not None:
         torch.set_num_threads(cfg.threads)
+    flush_denormals()
     run_dir = Path(run_dir)
     try:
         run_dir.mkdir(parents=True, exist_ok=True)

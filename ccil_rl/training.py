@@ -30,6 +30,17 @@ from ccil_rl.errors import TrainingError
 STEPS_PER_ITERATION = 100  # optimiser steps per Trainer iteration (the progress-bar unit)
 
 
+def flush_denormals() -> bool:
+    """Make this process treat subnormal floats as zero (FTZ/DAZ); return whether the CPU supports it.
+
+    Weight decay shrinks the weights of dead ReLU units geometrically, through the subnormal range, where x86
+    arithmetic is about ten times slower. Without flushing, a 512x512 dynamics model's epochs grow 5-10x slower
+    as training goes on (3.5% of a Walker2d model's hidden weights were subnormal after 6,400 steps); with it they
+    keep their initial pace. Values below 1.2e-38 become 0, far below any figure the pipeline reports.
+    """
+    return torch.set_flush_denormal(True)
+
+
 class SampleSource(Protocol):
     def sample(self, batch_size: int | None = None) -> TensorDictBase: ...
 

@@ -31,6 +31,7 @@ from ccil_rl.modules.policy import make_bc_policy
 from ccil_rl.pipeline import (aggregate_robustness, certificate_fraction, certify_labels, generate_labels,
                               measure_robustness)
 from ccil_rl.tasks import get_task
+from ccil_rl.training import flush_denormals
 
 
 def load_policy(path: Path, cfg, task, observations: torch.Tensor) -> torch.nn.Module:
@@ -66,6 +67,7 @@ def main() -> None:
     if args.episodes is not None:
         cfg.robustness.episodes = args.episodes
     torch.set_num_threads(cfg.threads or torch.get_num_threads())
+    flush_denormals()
     task = get_task(cfg.task.name)
     demos = load_demonstrations(args.run_dir / "demos.npz")
     per_seed = []

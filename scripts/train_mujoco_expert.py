@@ -32,6 +32,7 @@ from ccil_rl.envs.mujoco import DIMS, EPISODE_STEPS, GYM_IDS, make_mujoco_env  #
 from ccil_rl.evaluation import evaluate_policy  # noqa: E402
 from ccil_rl.experts.sac import (deterministic_expert, expert_weights_path, make_qvalue,  # noqa: E402
                                  make_sac_actor)
+from ccil_rl.training import flush_denormals  # noqa: E402
 
 logging.getLogger("torchrl").setLevel(logging.WARNING)
 
@@ -86,6 +87,7 @@ def save_best(path: Path, actor_net: torch.nn.Module, info: dict) -> None:
 def main() -> None:
     args = parse_args()
     torch.set_num_threads(args.threads)
+    flush_denormals()
     ckpt_dir = args.checkpoint_dir or Path("checkpoints") / f"sac_{args.task}"
     portable = (args.portable_dir or Path("results") / "experts" / "sac_training") / f"{args.task}.pt"
     obs_dim, action_dim = DIMS[args.task]

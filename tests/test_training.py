@@ -13,7 +13,7 @@ from torchrl.record.loggers import CSVLogger
 from ccil_rl.data.buffers import make_buffer, make_mixed_buffer
 from ccil_rl.modules.policy import make_bc_policy
 from ccil_rl.errors import TrainingError
-from ccil_rl.training import make_offline_trainer
+from ccil_rl.training import flush_denormals, make_offline_trainer
 from ccil_rl.transforms import StateNoise
 
 LOW, HIGH = torch.tensor([-3.0]), torch.tensor([3.0])
@@ -236,3 +236,15 @@ def test_training_resumes_from_its_checkpoint_with_the_same_batches_and_noise(tm
     resumed, steps_after_resume = _train_with_checkpoints(tmp_path / "b")
     assert steps_after_resume == 40
     assert all(torch.equal(x, y) for x, y in zip(uninterrupted, resumed))
+
+
+def test_flush_denormals_turns_subnormal_arithmetic_into_zeros():
+    torch.set_flush_denormal(False)
+    try:
+        subnormal = torch.tensor([1e-40])
+        assert (subnormal * 1.0).item() != 0.0
+        assert flush_denormals()
+        assert (subnormal * 1.0).item() == 0.0
+        assert (torch.tensor([1e-30]) * 1.0).item() != 0.0  # normal floats are untouched
+    finally:
+        torch.set_flush_denormal(False)

@@ -1,0 +1,99 @@
+"""Dynamics training speed late in training, with and without flushing subnormal floats.
+
+Weight decay shrinks the weights of dead ReLU units geometrically, into the subnormal range (below 1.2e-38),
+where x86 arithmetic is about ten times slower; a long dynamics training then slows down as it goes. This
+trains the dynamics model of ``task=walker2d`` (spectral, 512x512, batch 512, Adam with the config's learning
+rate and weight decay) on its 20 demonstrations (``--data expert``: our SAC expert's, as the pipeline collects
+them; ``--data d4rl_paper``: the shipped D4RL ones) twice from the same seed:
+once as torch does by default (the reference) and once after :func:`ccil_rl.training.flush_denormals`. It
+records the mean step time of every block of 100 steps and the share of subnormal hidden weights at the end.
+
+``python benchmarks/denormals.py [--steps 6000] [--data expert|d4rl_paper]``
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import torch
+from hydra import compose, initialize_config_dir
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import case, emit  # noqa: E402
+
+from ccil_rl.config import register_configs  # noqa: E402
+from ccil_rl.data.buffers import DYNAMICS_KEYS, make_buffer  # noqa: E402
+from ccil_rl.data.demos import split_episodes  # noqa: E402
+from ccil_rl.pipeline import make_dynamics_training, prepare_demonstrations  # noqa: E402
+from ccil_rl.tasks import get_task  # noqa: E402
+from ccil_rl.training import flush_denormals  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+BLOCK = 100
+
+
+def subnormal_share(model: torch.nn.Module) -> float:
+    """Share of the square (hidden) weight matrices' entries that are subnormal."""
+    weights = [m.weight.detach().flatten() for m in model.modules()
+               if isinstance(m, torch.nn.Linear) and m.in_features == m.out_features]
+    w = torch.cat(weights)
+    return float(((w != 0) & (w.abs() < torch.finfo(torch.float32).tiny)).float().mean())
+
+
+def block_times(train, dcfg, steps: int, seed: int) -> tuple[list[float], float]:
+    """Mean seconds per step of each block of ``BLOCK`` steps, and the final subnormal share."""
+    torch.manual_seed(seed)
+    model, loss, projection = make_dynamics_training(train, dcfg)
+    buffer = make_buffer(train, keys=DYNAMICS_KEYS)
+    optim = torch.optim.Adam(loss.parameters(), lr=dcfg.lr, weight_decay=dcfg.weight_decay)
+    times = []
+    for _ in range(steps // BLOCK):
+        start = time.perf_counter()
+        for _ in range(BLOCK):
+            out = loss(buffer.sample(dcfg.batch_size))
+            sum(v for k, v in out.items() if k.startswith("loss_")).backward()
+            optim.step()
+            optim.zero_grad()
+            if projection is not None:
+                projection()
+        times.append((time.perf_counter() - start) / BLOCK)
+    return times, subnormal_share(model)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=6000)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--data", choices=("expert", "d4rl_paper"), default="expert")
+    args = parser.parse_args()
+    register_configs()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("config", overrides=["task=walker2d", f"data={args.data}", "progress=false"])
+    demos = prepare_demonstrations(cfg, get_task(cfg.task.name))
+    train, _ = split_episodes(demos, cfg.data.validation_fraction, args.seed)
+
+    torch.set_flush_denormal(False)
+    default, default_share = block_times(train, cfg.dynamics, args.steps, args.seed)
+    if not flush_denormals():
+        raise SystemExit("error: this CPU cannot flush subnormal floats (torch.set_flush_denormal is unsupported)")
+    flushed, flushed_share = block_times(train, cfg.dynamics, args.steps, args.seed)
+
+    last = max(1, len(default) // 10)  # the last tenth of training
+    mean = lambda xs: sum(xs) / len(xs)  # noqa: E731
+    cases = [
+        case("last_tenth_flushed", 1000 * mean(flushed[-last:]), 1000 * mean(default[-last:]), "ms/step",
+             higher_is_better=False),
+        case("last_tenth_vs_first_block_default", 1000 * mean(default[-last:]), 1000 * default[0], "ms/step",
+             higher_is_better=False),
+        case("last_tenth_vs_first_block_flushed", 1000 * mean(flushed[-last:]), 1000 * flushed[0], "ms/step",
+             higher_is_better=False),
+    ]
+    emit("denormals", cases, task="walker2d", data=args.data, steps=args.steps, transitions=int(train.shape[0]),
+         subnormal_share_at_end={"default": default_share, "flushed": flushed_share},
+         block_ms={"default": [1000 * t for t in default], "flushed": [1000 * t for t in flushed]})
+
+
+if __name__ == "__main__":
+    main()
