@@ -59,7 +59,7 @@ from ccil_rl.stats import paired_permutation_test, summarize
 from ccil_rl.data.loaders import load_d4rl, load_minari, load_release_pickle
 from ccil_rl.datasets import paper_data_path
 from ccil_rl.tasks import TASKS, TaskSpec, get_task
-from ccil_rl.training import STEPS_PER_ITERATION, flush_denormals, make_offline_trainer
+from ccil_rl.training import STEPS_PER_ITERATION, make_offline_trainer, subnormals_flushed
 from ccil_rl.transforms import StateKick, StateNoise
 
 RESULTS_VERSION = 1
@@ -553,7 +553,13 @@ def run_environment(per_seed: list[dict]) -> dict:
 
 
 def run(cfg: DictConfig, run_dir: str | Path) -> dict:
-    """Run the pipeline of ``cfg`` in ``run_dir``; return (and write) ``results.json``."""
+    """Run the pipeline of ``cfg`` in ``run_dir``; return (and write) ``results.json``. Subnormal floats are
+    flushed to zero while it runs (:func:`~ccil_rl.training.flush_denormals`) and the setting restored after."""
+    with subnormals_flushed():
+        return _run(cfg, run_dir)
+
+
+def _run(cfg: DictConfig, run_dir: str | Path) -> dict:
     validate_config(cfg)
     task = get_task(cfg.task.name)
     if cfg.video and task.animate is None:
@@ -561,7 +567,6 @@ def run(cfg: DictConfig, run_dir: str | Path) -> dict:
                           f"{', '.join(sorted(n for n, t in TASKS.items() if t.animate is not None))})")
     if cfg.threads is not None:
         torch.set_num_threads(cfg.threads)
-    flush_denormals()
     run_dir = Path(run_dir)
     try:
         run_dir.mkdir(parents=True, exist_ok=True)

@@ -24,7 +24,6 @@ from ccil_rl.evaluation import evaluate_policy
 from ccil_rl.artifacts import file_lock, read_json, write_json
 from ccil_rl.pipeline import episode_steps
 from ccil_rl.tasks import get_task
-from ccil_rl.training import flush_denormals
 
 
 class UniformActions(nn.Module):
@@ -89,7 +88,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None)
     parser.add_argument("--seeds", type=int, nargs="+", default=None, help="measure these seeds and merge them into --out")
     args = parser.parse_args(argv)
-    flush_denormals()
     results = json.loads(args.results.read_text())
     unknown = sorted(set(args.seeds or ()) - set(results["seeds"]))
     if unknown:

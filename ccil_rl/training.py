@@ -13,8 +13,9 @@ from __future__ import annotations
 
 import math
 import sys
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Callable, Protocol
+from typing import Callable, Iterator, Protocol
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -31,14 +32,31 @@ STEPS_PER_ITERATION = 100  # optimiser steps per Trainer iteration (the progress
 
 
 def flush_denormals() -> bool:
-    """Make this process treat subnormal floats as zero (FTZ/DAZ); return whether the CPU supports it.
+    """Make this thread treat subnormal floats as zero (FTZ/DAZ); return whether the CPU supports it.
 
     Weight decay shrinks the weights of dead ReLU units geometrically, through the subnormal range, where x86
     arithmetic is about ten times slower. Without flushing, a 512x512 dynamics model's epochs grow 5-10x slower
     as training goes on (3.5% of a Walker2d model's hidden weights were subnormal after 6,400 steps); with it they
     keep their initial pace. Values below 1.2e-38 become 0, far below any figure the pipeline reports.
+    The setting belongs to the calling thread (threads it starts later inherit it); :func:`subnormals_flushed`
+    scopes it to a block.
     """
     return torch.set_flush_denormal(True)
+
+
+def denormals_flushed() -> bool:
+    """Whether subnormal floats are treated as zero in this thread right now."""
+    return (torch.tensor([1e-40]) * 1.0).item() == 0.0
+
+
+@contextmanager
+def subnormals_flushed() -> Iterator[bool]:
+    """:func:`flush_denormals` for the duration of a block (yielding whether it took), then the previous setting."""
+    previous = denormals_flushed()
+    try:
+        yield flush_denormals()
+    finally:
+        torch.set_flush_denormal(previous)
 
 
 class SampleSource(Protocol):

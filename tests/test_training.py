@@ -13,7 +13,7 @@ from torchrl.record.loggers import CSVLogger
 from ccil_rl.data.buffers import make_buffer, make_mixed_buffer
 from ccil_rl.modules.policy import make_bc_policy
 from ccil_rl.errors import TrainingError
-from ccil_rl.training import flush_denormals, make_offline_trainer
+from ccil_rl.training import denormals_flushed, flush_denormals, make_offline_trainer, subnormals_flushed
 from ccil_rl.transforms import StateNoise
 
 LOW, HIGH = torch.tensor([-3.0]), torch.tensor([3.0])
@@ -248,3 +248,20 @@ def test_flush_denormals_turns_subnormal_arithmetic_into_zeros():
         assert (torch.tensor([1e-30]) * 1.0).item() != 0.0  # normal floats are untouched
     finally:
         torch.set_flush_denormal(False)
+
+
+def test_subnormals_are_flushed_inside_the_block_and_the_setting_restored_after():
+    torch.set_flush_denormal(False)
+    with subnormals_flushed() as supported:
+        assert supported and denormals_flushed()
+    assert not denormals_flushed()
+
+
+def test_the_pipeline_runs_with_subnormals_flushed_and_leaves_the_setting_as_it_found_it(monkeypatch):
+    import ccil_rl.pipeline as pipeline
+
+    seen = []
+    monkeypatch.setattr(pipeline, "_run", lambda cfg, run_dir: seen.append(denormals_flushed()) or {})
+    torch.set_flush_denormal(False)
+    pipeline.run(None, "unused")
+    assert seen == [True] and not denormals_flushed()
