@@ -4,9 +4,9 @@ Weight decay shrinks the weights of dead ReLU units geometrically, into the subn
 where x86 arithmetic is about ten times slower; a long dynamics training then slows down as it goes. This
 trains the dynamics model of ``task=walker2d`` (spectral, 512x512, batch 512, Adam with the config's learning
 rate and weight decay) on its 20 demonstrations (``--data expert``: our SAC expert's, as the pipeline collects
-them; ``--data d4rl_paper``: the shipped D4RL ones) twice from the same seed:
-once as torch does by default (the reference) and once after :func:`ccil_rl.training.flush_denormals`. It
-records the mean step time of every block of 100 steps and the share of subnormal hidden weights at the end.
+them; ``--data d4rl_paper``: the shipped D4RL ones) through the pipeline's own Trainer, twice from the same
+seed: once as torch does by default (the reference) and once after :func:`ccil_rl.training.flush_denormals`.
+It records the mean step time of every block of 100 steps and the share of subnormal hidden weights at the end.
 
 ``python benchmarks/denormals.py [--steps 6000] [--data expert|d4rl_paper]``
 """
@@ -28,7 +28,7 @@ from ccil_rl.data.buffers import DYNAMICS_KEYS, make_buffer  # noqa: E402
 from ccil_rl.data.demos import split_episodes  # noqa: E402
 from ccil_rl.pipeline import make_dynamics_training, prepare_demonstrations  # noqa: E402
 from ccil_rl.tasks import get_task  # noqa: E402
-from ccil_rl.training import flush_denormals  # noqa: E402
+from ccil_rl.training import flush_denormals, make_offline_trainer  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 BLOCK = 100
@@ -42,24 +42,33 @@ def subnormal_share(model: torch.nn.Module) -> float:
     return float(((w != 0) & (w.abs() < torch.finfo(torch.float32).tiny)).float().mean())
 
 
+class BlockTimer:
+    """A ``post_optim`` hook: the spectral projection (if any), then the mean step time of every ``BLOCK`` steps."""
+
+    def __init__(self, projection) -> None:
+        self.projection = projection
+        self.steps = 0
+        self.start = time.perf_counter()
+        self.times: list[float] = []
+
+    def __call__(self) -> None:
+        if self.projection is not None:
+            self.projection()
+        self.steps += 1
+        if self.steps % BLOCK == 0:
+            now = time.perf_counter()
+            self.times.append((now - self.start) / BLOCK)
+            self.start = now
+
+
 def block_times(train, dcfg, steps: int, seed: int) -> tuple[list[float], float]:
-    """Mean seconds per step of each block of ``BLOCK`` steps, and the final subnormal share."""
+    """Mean seconds per step of each block of ``BLOCK`` steps of the pipeline's Trainer, and the final subnormal share."""
     torch.manual_seed(seed)
     model, loss, projection = make_dynamics_training(train, dcfg)
-    buffer = make_buffer(train, keys=DYNAMICS_KEYS)
-    optim = torch.optim.Adam(loss.parameters(), lr=dcfg.lr, weight_decay=dcfg.weight_decay)
-    times = []
-    for _ in range(steps // BLOCK):
-        start = time.perf_counter()
-        for _ in range(BLOCK):
-            out = loss(buffer.sample(dcfg.batch_size))
-            sum(v for k, v in out.items() if k.startswith("loss_")).backward()
-            optim.step()
-            optim.zero_grad()
-            if projection is not None:
-                projection()
-        times.append((time.perf_counter() - start) / BLOCK)
-    return times, subnormal_share(model)
+    timer = BlockTimer(projection)
+    make_offline_trainer(loss, make_buffer(train, keys=DYNAMICS_KEYS), optim_steps=steps, batch_size=dcfg.batch_size,
+                         lr=dcfg.lr, weight_decay=dcfg.weight_decay, progress_bar=False, post_optim=timer).train()
+    return timer.times, subnormal_share(model)
 
 
 def main() -> None:
