@@ -602,7 +602,8 @@ def _run(cfg: DictConfig, run_dir: str | Path) -> dict:
             _remove_seed_cache(cache)
         per_seed.append(cached)
     timings.update(stage_timings(per_seed))
-    timings["total"] = time.perf_counter() - start
+    timings["seeds_total"] = sum(sum(r["timings_s"].values()) for r in per_seed)
+    timings["total"] = time.perf_counter() - start  # this run's wall-clock: small when every seed was reused
     results = aggregate(cfg, task, seeds, per_seed, demos, dict(timings))
     write_json(run_dir / "results.json", results)
     return results
@@ -633,7 +634,8 @@ def cached_demonstrations(cfg: DictConfig, task: TaskSpec, cache: Path) -> Tenso
 
 
 def stage_timings(per_seed: list[dict]) -> dict[str, float]:
-    """Per-stage seconds summed over seeds (every stage present, 0 where it did not run)."""
+    """Per-stage seconds summed over seeds (every stage present, 0 where it did not run), including seeds reused
+    from earlier runs, so they measure the compute behind the results rather than this run's time."""
     timings = dict.fromkeys(("dynamics", "labels", "policies", "evaluation"), 0.0)
     for result in per_seed:
         for key, value in result["timings_s"].items():

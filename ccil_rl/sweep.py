@@ -65,7 +65,7 @@ def aggregate_sweep(sweep_dir: str | Path) -> dict:
         cfg.seeds = seeds
         per_seed = [group["seeds"][s] for s in seeds]
         timings = stage_timings(per_seed)
-        timings["total"] = sum(timings.values())
+        timings["seeds_total"] = timings["total"] = sum(timings.values())
         results = aggregate(cfg, get_task(cfg.task.name), seeds, per_seed,
                             load_demonstrations(first / "demos.npz"), timings)
         results["jobs"] = sorted({j.name for j in group["jobs"]})

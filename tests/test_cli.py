@@ -80,7 +80,7 @@ def check_results(results: dict, task: str, seeds: list[int], episodes: int, met
         assert _is_number(labels["label_error_mean"]) and labels["label_error_mean"] >= 0
         assert _is_number(labels["oracle_label_error_mean"])  # the pendulum has true dynamics
     timings = results["timings_s"]
-    for key in ("demos", "dynamics", "labels", "policies", "evaluation", "total"):
+    for key in ("demos", "dynamics", "labels", "policies", "evaluation", "seeds_total", "total"):
         assert _is_number(timings[key]) and timings[key] >= 0, key
 
 
@@ -148,6 +148,7 @@ def test_resume_reuses_finished_seeds(smoke_cont):
     assert _comparable(second) == _comparable(first)
     assert [p.stat().st_mtime_ns for p in seed_files] == stamps  # not recomputed
     assert second["timings_s"]["total"] < 0.25 * first["timings_s"]["total"]
+    assert second["timings_s"]["seeds_total"] == first["timings_s"]["seeds_total"]  # the reused seeds' compute
     assert again["wall"] < smoke_cont["wall"]
 
 
