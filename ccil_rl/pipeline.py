@@ -602,7 +602,7 @@ def _run(cfg: DictConfig, run_dir: str | Path) -> dict:
             _remove_seed_cache(cache)
         per_seed.append(cached)
     timings.update(stage_timings(per_seed))
-    timings["seeds_total"] = sum(sum(r["timings_s"].values()) for r in per_seed)
+    timings["seeds_total"] = seeds_total(per_seed)
     timings["total"] = time.perf_counter() - start  # this run's wall-clock: small when every seed was reused
     results = aggregate(cfg, task, seeds, per_seed, demos, dict(timings))
     write_json(run_dir / "results.json", results)
@@ -640,6 +640,18 @@ def stage_timings(per_seed: list[dict]) -> dict[str, float]:
     for result in per_seed:
         for key, value in result["timings_s"].items():
             timings[key] = timings.get(key, 0.0) + value
+    return timings
+
+
+def seeds_total(per_seed: list[dict]) -> float:
+    """Every stage's seconds of every seed: the compute behind the results, wherever the seeds ran."""
+    return sum(sum(result["timings_s"].values()) for result in per_seed)
+
+
+def gathered_timings(per_seed: list[dict]) -> dict[str, float]:
+    """Timings of results gathered from finished seeds without running anything: ``total`` is ``seeds_total``."""
+    timings = stage_timings(per_seed)
+    timings["seeds_total"] = timings["total"] = seeds_total(per_seed)
     return timings
 
 

@@ -21,7 +21,7 @@ from omegaconf import OmegaConf
 from ccil_rl.data.demos import load_demonstrations
 from ccil_rl.errors import ConfigError
 from ccil_rl.artifacts import write_json
-from ccil_rl.pipeline import aggregate, format_table, stage_timings
+from ccil_rl.pipeline import aggregate, format_table, gathered_timings
 from ccil_rl.tasks import get_task
 
 FAILED_FILE = "failed.json"  # written by ``ccil_rl.__main__`` for a job that raised
@@ -64,8 +64,7 @@ def aggregate_sweep(sweep_dir: str | Path) -> dict:
         seeds = sorted(group["seeds"])
         cfg.seeds = seeds
         per_seed = [group["seeds"][s] for s in seeds]
-        timings = stage_timings(per_seed)
-        timings["seeds_total"] = timings["total"] = sum(timings.values())
+        timings = gathered_timings(per_seed)
         results = aggregate(cfg, get_task(cfg.task.name), seeds, per_seed,
                             load_demonstrations(first / "demos.npz"), timings)
         results["jobs"] = sorted({j.name for j in group["jobs"]})

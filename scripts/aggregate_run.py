@@ -16,7 +16,7 @@ from omegaconf import OmegaConf
 
 from ccil_rl.data.demos import load_demonstrations
 from ccil_rl.artifacts import write_json
-from ccil_rl.pipeline import aggregate, format_table, stage_timings
+from ccil_rl.pipeline import aggregate, format_table, gathered_timings
 from ccil_rl.tasks import get_task
 
 
@@ -41,8 +41,7 @@ def main() -> None:
     if len(hashes - set(args.accept_hashes)) > 1:
         sys.exit(f"error: the seed files come from different configs ({sorted(hashes)}); see --accept-hashes")
     demos = load_demonstrations(args.run_dir / "demos.npz")
-    timings = stage_timings(per_seed)
-    timings["total"] = sum(timings.values())
+    timings = gathered_timings(per_seed)
     results = aggregate(cfg, get_task(cfg.task.name), seeds, per_seed, demos, timings)
     results["config_hashes"] = {r["seed"]: r["config_hash"] for r in per_seed}
     results["timings_note"] = "sum of the per-seed stage timings (seeds may have run in parallel jobs); demos not included"
