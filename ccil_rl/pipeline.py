@@ -601,8 +601,8 @@ def _run(cfg: DictConfig, run_dir: str | Path) -> dict:
                 write_json(seed_file, cached)
             _remove_seed_cache(cache)
         per_seed.append(cached)
-    timings.update(stage_timings(per_seed))
-    timings["seeds_total"] = seeds_total(per_seed)
+    stages = stage_timings(per_seed)
+    timings.update(stages, seeds_total=sum(stages.values()))  # the seeds' compute, reused ones included
     timings["total"] = time.perf_counter() - start  # this run's wall-clock: small when every seed was reused
     results = aggregate(cfg, task, seeds, per_seed, demos, dict(timings))
     write_json(run_dir / "results.json", results)
@@ -643,15 +643,11 @@ def stage_timings(per_seed: list[dict]) -> dict[str, float]:
     return timings
 
 
-def seeds_total(per_seed: list[dict]) -> float:
-    """Every stage's seconds of every seed: the compute behind the results, wherever the seeds ran."""
-    return sum(sum(result["timings_s"].values()) for result in per_seed)
-
-
 def gathered_timings(per_seed: list[dict]) -> dict[str, float]:
-    """Timings of results gathered from finished seeds without running anything: ``total`` is ``seeds_total``."""
+    """Timings of results gathered from finished seeds without running anything: ``total`` is ``seeds_total``,
+    the sum of every stage's seconds over the seeds."""
     timings = stage_timings(per_seed)
-    timings["seeds_total"] = timings["total"] = seeds_total(per_seed)
+    timings["seeds_total"] = timings["total"] = sum(timings.values())
     return timings
 
 
