@@ -601,8 +601,7 @@ def _run(cfg: DictConfig, run_dir: str | Path) -> dict:
                 write_json(seed_file, cached)
             _remove_seed_cache(cache)
         per_seed.append(cached)
-    stages = stage_timings(per_seed)
-    timings.update(stages, seeds_total=sum(stages.values()))  # the seeds' compute, reused ones included
+    timings.update(gathered_timings(per_seed))  # the seeds' compute, reused ones included
     timings["total"] = time.perf_counter() - start  # this run's wall-clock: small when every seed was reused
     results = aggregate(cfg, task, seeds, per_seed, demos, dict(timings))
     write_json(run_dir / "results.json", results)
@@ -644,8 +643,8 @@ def stage_timings(per_seed: list[dict]) -> dict[str, float]:
 
 
 def gathered_timings(per_seed: list[dict]) -> dict[str, float]:
-    """Timings of results gathered from finished seeds without running anything: ``total`` is ``seeds_total``,
-    the sum of every stage's seconds over the seeds."""
+    """The seeds' stage seconds and their sum ``seeds_total``; ``total`` is ``seeds_total`` too, the right figure
+    for results gathered without running anything (a run replaces it with its own wall-clock)."""
     timings = stage_timings(per_seed)
     timings["seeds_total"] = timings["total"] = sum(timings.values())
     return timings
