@@ -240,7 +240,7 @@ def certificate_table(results: dict[str, dict]) -> list[str]:
              "theorem's bound (`ccil_rl.robustness.label_certificates`); quantiles are per seed, averaged over seeds. "
              "Undetermined: labels whose true next state the simulator cannot give (a velocity at the observation's clip).",
              "", "| task | theorem | labels checked | undetermined | within bound | error p50 / p90 | bound p50 / p90 | "
-             "truth's Lipschitz figures |", "|---|---|---|---|---|---|---|---|"]
+             "truth's local state Lipschitz figure (mean, source) |", "|---|---|---|---|---|---|---|---|"]
     for name, certs in rows.items():
         mean = lambda part, q: statistics.fmean(c[part][q] for c in certs)
         source = {c.get("true_lipschitz_from", "autograd") for c in certs}
@@ -248,7 +248,8 @@ def certificate_table(results: dict[str, dict]) -> list[str]:
                      f"{sum(c.get('undetermined', 0) for c in certs)} | "
                      f"{_pct(statistics.fmean(c['within_bound_fraction'] for c in certs))} | "
                      f"{mean('measured', 'p50'):.2g} / {mean('measured', 'p90'):.2g} | "
-                     f"{mean('bound', 'p50'):.2g} / {mean('bound', 'p90'):.2g} | {', '.join(sorted(source))} |")
+                     f"{mean('bound', 'p50'):.2g} / {mean('bound', 'p90'):.2g} | "
+                     f"{statistics.fmean(c['true_state_lipschitz_mean'] for c in certs):.3g}, {', '.join(sorted(source))} |")
     return lines
 
 

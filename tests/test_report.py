@@ -153,10 +153,12 @@ def test_certificates_get_a_table_with_both_distributions(workspace):
     for c, bound in zip(certs, range(len(certs))):
         c["bound"]["p50"], c["measured"]["p50"] = float(bound), 0.5
     certs[0]["undetermined"], certs[0]["true_lipschitz_from"] = 7, "central finite differences of the simulator"
+    for c, lipschitz in zip(certs, range(len(certs))):
+        c["true_state_lipschitz_mean"] = float(lipschitz)
     lines = report.certificate_table({"pendulum_cont": r})
     assert lines[-1].startswith(f"| pendulum_cont | 4.3 | {sum(c['labels'] for c in certs)} | 7 | ")
     assert " 0.5 / " in lines[-1] and " 4.5 / " in lines[-1]  # bound p50 averaged over the ten seeds: 0..9
-    assert lines[-1].endswith("| autograd, central finite differences of the simulator |")
+    assert lines[-1].endswith("| 4.5, autograd, central finite differences of the simulator |")  # mean of 0..9
     assert report.certificate_table({"metaworld": {**r, "labels": {"per_seed": [{"accepted": 3}]}}}) == []
 
 
