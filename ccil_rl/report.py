@@ -253,6 +253,38 @@ def certificate_table(results: dict[str, dict]) -> list[str]:
     return lines
 
 
+SENSITIVITY_HEADER = ["| task | seeds | method | ‖∂π/∂s‖₂ | σ | ‖Δa‖ at each σ |", "|---|---|---|---|---|---|"]
+
+
+def sensitivity_rows(record: dict) -> list[str]:
+    """One row per method of a ``scripts/policy_sensitivity.py`` record: means over its seeds."""
+    levels = record["observation_levels"]
+    rows = []
+    for method in METHODS:
+        per = [seed[method] for seed in record["per_seed"].values() if method in seed]
+        if not per:
+            continue
+        changes = " / ".join(f"{statistics.fmean(p[f'action_change_mean@{s:g}'] for p in per):.3g}" for s in levels)
+        rows.append(f"| {record['task']} | {len(per)} | {NAMES[method]} | "
+                    f"{statistics.fmean(p['jacobian_norm_mean'] for p in per):.3g} | "
+                    f"{' / '.join(f'{s:g}' for s in levels)} | {changes} |")
+    return rows
+
+
+def sensitivity_table(directory: Path) -> list[str]:
+    """The policies' observation sensitivity on expert states, per task with a committed record."""
+    files = sorted((directory / "sensitivity").glob("*.json"))
+    if not files:
+        return []
+    lines = ["Policy sensitivity on the expert's states (`scripts/policy_sensitivity.py` on a run's saved "
+             "policies): the Jacobian's spectral norm `‖∂π/∂s‖₂` in raw observation units, and the executed "
+             "action's change under the sweep's observation perturbation `(1 − σ)·s + σ·ξ`; means over seeds.", "",
+             *SENSITIVITY_HEADER]
+    for path in files:
+        lines += sensitivity_rows(json.loads(path.read_text()))
+    return lines
+
+
 def save_figure(fig: plt.Figure, path: Path) -> None:
     """Write ``fig`` as a PNG without a timestamp (reruns give identical files) and free it."""
     fig.tight_layout()
@@ -492,6 +524,9 @@ def full_report(results: dict[str, dict], directory: Path, has_normalised: bool)
     certificates = certificate_table(results)
     if certificates:
         lines += ["### Label certificates", "", *certificates, ""]
+    sensitivity = sensitivity_table(directory)
+    if sensitivity:
+        lines += ["### Policy sensitivity", "", *sensitivity, ""]
     lines += ["## Provenance", "", "Each results file holds its resolved config, budget, seeds, package versions "
               "and machine.", "", *provenance(results), ""]
     return "\n".join(lines)

@@ -184,3 +184,16 @@ def test_bound_selection_gets_a_table_and_a_plot(workspace):
     assert ("| pendulum_cont | 3 × 4 seeds | 3–3 | `0.001 L + (1 + L) eps` | L̄=2, λ=0.3, σ=0.0001 (3); L̄=5, λ=0.5, σ=0.0005 (1) | "
             "0.3 | 0.9 | 1.50e-01, 0.500 | yes |") in text
     assert (results / "selection.png").stat().st_size > 0
+
+
+def test_sensitivity_records_get_one_row_per_method_with_means_over_seeds(tmp_path):
+    record = {"task": "metaworld_push", "observation_levels": [0.01, 0.1], "seeds": [1, 2], "per_seed": {
+        str(seed): {m: {"jacobian_norm_mean": base * seed, "action_change_mean@0.01": 0.1 * seed,
+                        "action_change_mean@0.1": 1.0 * seed} for m, base in (("bc", 10.0), ("ccil", 20.0))}
+        for seed in (1, 2)}}
+    (tmp_path / "sensitivity").mkdir()
+    (tmp_path / "sensitivity" / "metaworld_push.json").write_text(json.dumps(record))
+    lines = report.sensitivity_table(tmp_path)
+    assert lines[-2:] == ["| metaworld_push | 2 | BC | 15 | 0.01 / 0.1 | 0.15 / 1.5 |",
+                          "| metaworld_push | 2 | CCIL | 30 | 0.01 / 0.1 | 0.15 / 1.5 |"]  # no NoiseBC row: none measured
+    assert report.sensitivity_table(tmp_path / "nothing") == []

@@ -1,0 +1,92 @@
+"""How strongly each trained policy's action reacts to its observation, on the expert's states (no training).
+
+``python scripts/policy_sensitivity.py RUN_DIR [--out results/sensitivity/<task>.json] [--states 5000]``
+
+For every seed whose policies the run saved (``seed<N>_<method>.pt``), on a fixed random subset of the
+demonstrations' states ``s``, it measures
+
+- the local Lipschitz figure ``‖∂π/∂s‖₂`` (spectral norm of the policy's Jacobian, raw observation units);
+- the executed action's change ``‖clip(π(s̃)) − clip(π(s))‖`` under the robustness sweep's observation
+  perturbation ``s̃ = (1 − σ)·s + σ·ξ``, ``ξ ~ N(0, I)`` (:class:`ccil_rl.transforms.EvalPerturbation`), at
+  the sweep's levels (``robustness.levels`` of the run's config).
+
+Where one method loses more return than another under observation noise, these figures say whether its
+actions are simply steeper functions of the observation. Prints a markdown table (means over seeds) and
+writes the per-seed figures as JSON; ``python -m ccil_rl.report`` tabulates the files in ``results/sensitivity/``.
+"""
+from __future__ import annotations
+
+import argparse
+import re
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+from torch.func import jacrev, vmap
+
+from ccil_rl.artifacts import write_json
+from ccil_rl.config import METHODS, Config
+from ccil_rl.data.demos import load_demonstrations
+from ccil_rl.modules.policy import make_bc_policy
+from ccil_rl.report import SENSITIVITY_HEADER, sensitivity_rows
+from ccil_rl.tasks import get_task
+
+
+def policy_net(path: Path, cfg, task, observations: torch.Tensor) -> torch.nn.Module:
+    """The saved policy's ``observation -> action`` network."""
+    pcfg = cfg.policy
+    actor = make_bc_policy(task.obs_dim, task.action_dim, task.action_low, task.action_high, hidden=tuple(pcfg.hidden),
+                           activation=pcfg.activation, tanh_output=pcfg.tanh_output, observations=observations)
+    actor.load_state_dict(torch.load(path, weights_only=True))
+    return actor.module.eval().requires_grad_(False)
+
+
+def sensitivity(net: torch.nn.Module, states: torch.Tensor, levels: list[float], low: torch.Tensor,
+                high: torch.Tensor, generator: torch.Generator) -> dict:
+    """Mean Jacobian spectral norm and mean executed-action change per noise level over ``states``."""
+    jacobians = vmap(jacrev(lambda s: net(s.unsqueeze(0)).squeeze(0)))(states)
+    figures = {"jacobian_norm_mean": float(torch.linalg.matrix_norm(jacobians, ord=2).mean())}
+    with torch.no_grad():
+        clean = net(states).clamp(low, high)
+        for sigma in levels:
+            perturbed = (1 - sigma) * states + sigma * torch.randn(states.shape, generator=generator)
+            moved = (net(perturbed).clamp(low, high) - clean).norm(dim=-1)
+            figures[f"action_change_mean@{sigma:g}"] = float(moved.mean())
+    return figures
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--out", type=Path, default=None, help="JSON file for the per-seed figures")
+    parser.add_argument("--states", type=int, default=5000, help="expert states sampled (fixed seed 0)")
+    args = parser.parse_args()
+    config_file = args.run_dir / ".hydra" / "config.yaml"
+    if not config_file.exists():
+        raise SystemExit(f"error: {config_file} not found: RUN_DIR must be a ccil_rl run directory")
+    cfg = OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.load(config_file))
+    task = get_task(cfg.task.name)
+    levels = [float(x) for x in cfg.robustness.levels if x > 0]
+    observations = load_demonstrations(args.run_dir / "demos.npz")["observation"]
+    generator = torch.Generator().manual_seed(0)
+    states = observations[torch.randperm(observations.shape[0], generator=generator)[:args.states]]
+    seeds = sorted({int(m.group(1)) for p in args.run_dir.glob("seed*_ccil.pt")
+                    if (m := re.fullmatch(r"seed(\d+)_ccil\.pt", p.name))})
+    if not seeds:
+        raise SystemExit(f"error: no saved policies (seed<N>_ccil.pt) in {args.run_dir}")
+    per_seed = {}
+    for seed in seeds:
+        per_seed[seed] = {m: sensitivity(policy_net(args.run_dir / f"seed{seed}_{m}.pt", cfg, task, observations),
+                                         states, levels, task.action_low, task.action_high, generator)
+                          for m in METHODS if (args.run_dir / f"seed{seed}_{m}.pt").exists()}
+    record = {"task": task.name, "config": OmegaConf.to_container(cfg), "states": int(states.shape[0]),
+              "observation_levels": levels, "seeds": seeds, "per_seed": {str(s): v for s, v in per_seed.items()}}
+    print(f"{task.name}: seeds {seeds}, {states.shape[0]} expert states")
+    print("\n".join([*SENSITIVITY_HEADER, *sensitivity_rows(record)]))
+    if args.out:
+        write_json(args.out, record)
+        print(f"-> {args.out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,64 @@
+"""scripts/policy_sensitivity.py: exact figures on a linear policy, and a run directory end to end."""
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+
+import torch
+from torch import nn
+
+from conftest import REPO_ROOT
+from test_cli import run_cli
+
+SCRIPT = REPO_ROOT / "scripts" / "policy_sensitivity.py"
+
+
+def load_script():
+    spec = importlib.util.spec_from_file_location("policy_sensitivity", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_linear_policy_has_its_matrix_norm_and_the_perturbation_change():
+    script = load_script()
+    net = nn.Linear(3, 2, bias=False).requires_grad_(False)
+    net.weight.copy_(torch.tensor([[3.0, 0.0, 0.0], [0.0, 1.0, 1.0]]))
+    states = torch.randn(64, 3, generator=torch.Generator().manual_seed(1))
+    wide = torch.full((2,), 1e6)
+    figures = script.sensitivity(net, states, [0.1, 0.5], -wide, wide, torch.Generator().manual_seed(2))
+    assert abs(figures["jacobian_norm_mean"] - 3.0) < 1e-5  # ‖W‖₂ at every state
+    noise = torch.Generator().manual_seed(2)
+    for sigma in (0.1, 0.5):  # the sweep's perturbation (1 − σ)·s + σ·ξ, drawn in the same order
+        perturbed = (1 - sigma) * states + sigma * torch.randn(states.shape, generator=noise)
+        expected = ((perturbed - states) @ net.weight.T).norm(dim=-1).mean()
+        assert abs(figures[f"action_change_mean@{sigma:g}"] - float(expected)) < 1e-5
+    narrow = torch.full((2,), 0.01)  # the executed (clipped) action cannot move further than the box allows
+    clipped = script.sensitivity(net, states, [0.5], -narrow, narrow, torch.Generator().manual_seed(2))
+    assert clipped["action_change_mean@0.5"] <= 0.02 * 2 ** 0.5 + 1e-7
+
+
+def test_a_run_directory_gives_figures_for_every_method_and_seed(tmp_path):
+    run_dir = tmp_path / "run"
+    proc, _ = run_cli("task=pendulum_cont", "budget=smoke", "seeds=[0]", "budget.eval_episodes=2",
+                      "budget.max_policy_steps=5", "progress=false", "logger.backend=none", "threads=1", run_dir=run_dir)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = tmp_path / "sensitivity.json"
+    proc = subprocess.run([sys.executable, str(SCRIPT), str(run_dir), "--states", "50", "--out", str(out)],
+                          capture_output=True, text=True, cwd=REPO_ROOT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    record = json.loads(out.read_text())
+    assert record["seeds"] == [0] and record["states"] == 50 and record["observation_levels"] == [0.01, 0.03, 0.1]
+    figures = record["per_seed"]["0"]
+    assert set(figures) == {"bc", "noisebc", "ccil"}
+    assert all(v >= 0 and v == v for f in figures.values() for v in f.values())
+    assert "| pendulum_cont | 1 | CCIL | " in proc.stdout
+
+
+def test_a_directory_that_is_not_a_run_is_refused_in_one_line(tmp_path):
+    proc = subprocess.run([sys.executable, str(SCRIPT), str(tmp_path)], capture_output=True, text=True, cwd=REPO_ROOT)
+    assert proc.returncode != 0
+    assert proc.stderr.strip().splitlines() == [f"error: {tmp_path / '.hydra' / 'config.yaml'} not found: "
+                                                "RUN_DIR must be a ccil_rl run directory"]
