@@ -12,11 +12,13 @@ demonstrations' states ``s``, it measures
 
 Where one method loses more return than another under observation noise, these figures say whether its
 actions are simply steeper functions of the observation. Prints a markdown table (means over seeds) and
-writes the per-seed figures as JSON; ``python -m ccil_rl.report`` tabulates the files in ``results/sensitivity/``.
+writes the per-seed figures as JSON, merged into an existing file of the same measurement (so seeds saved in
+different run directories combine); ``python -m ccil_rl.report`` tabulates the files in ``results/sensitivity/``.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import re
 from pathlib import Path
 
@@ -26,8 +28,9 @@ from torch.func import jacrev, vmap
 
 from ccil_rl.artifacts import write_json
 from ccil_rl.config import METHODS, Config
-from ccil_rl.data.demos import load_demonstrations
+from ccil_rl.data.demos import fingerprint, load_demonstrations
 from ccil_rl.modules.policy import make_bc_policy
+from ccil_rl.pipeline import config_hash
 from ccil_rl.report import SENSITIVITY_HEADER, sensitivity_rows
 from ccil_rl.tasks import get_task
 
@@ -43,7 +46,8 @@ def policy_net(path: Path, cfg, task, observations: torch.Tensor) -> torch.nn.Mo
 
 def sensitivity(net: torch.nn.Module, states: torch.Tensor, levels: list[float], low: torch.Tensor,
                 high: torch.Tensor, generator: torch.Generator) -> dict:
-    """Mean Jacobian spectral norm and mean executed-action change per noise level over ``states``."""
+    """Mean Jacobian spectral norm and mean executed-action change per noise level over ``states``
+    (noise drawn from ``generator``: seeded by the policy's seed, a seed's figures do not depend on the others)."""
     jacobians = vmap(jacrev(lambda s: net(s.unsqueeze(0)).squeeze(0)))(states)
     figures = {"jacobian_norm_mean": float(torch.linalg.matrix_norm(jacobians, ord=2).mean())}
     with torch.no_grad():
@@ -55,10 +59,23 @@ def sensitivity(net: torch.nn.Module, states: torch.Tensor, levels: list[float],
     return figures
 
 
+def merged(earlier: dict, record: dict) -> dict:
+    """``record`` with the seeds of an earlier record of the same measurement that it does not hold (seeds
+    whose policies were saved in another run directory of the same config and demonstrations: the run key
+    is the one the run's per-seed files carry)."""
+    same = ("task", "run_key", "states", "observation_levels")
+    if any(earlier.get(key) != record[key] for key in same):
+        raise SystemExit("error: the existing --out file measured another run config, demonstrations, state count "
+                         "or noise levels")
+    per_seed = {**earlier["per_seed"], **record["per_seed"]}
+    return {**record, "seeds": sorted(int(s) for s in per_seed), "per_seed": dict(sorted(per_seed.items(), key=lambda item: int(item[0])))}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir", type=Path)
-    parser.add_argument("--out", type=Path, default=None, help="JSON file for the per-seed figures")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="JSON file for the per-seed figures; an existing one keeps its other seeds")
     parser.add_argument("--states", type=int, default=5000, help="expert states sampled (fixed seed 0)")
     args = parser.parse_args()
     config_file = args.run_dir / ".hydra" / "config.yaml"
@@ -67,9 +84,9 @@ def main() -> None:
     cfg = OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.load(config_file))
     task = get_task(cfg.task.name)
     levels = [float(x) for x in cfg.robustness.levels if x > 0]
-    observations = load_demonstrations(args.run_dir / "demos.npz")["observation"]
-    generator = torch.Generator().manual_seed(0)
-    states = observations[torch.randperm(observations.shape[0], generator=generator)[:args.states]]
+    demos = load_demonstrations(args.run_dir / "demos.npz")
+    observations = demos["observation"]
+    states = observations[torch.randperm(observations.shape[0], generator=torch.Generator().manual_seed(0))[:args.states]]
     seeds = sorted({int(m.group(1)) for p in args.run_dir.glob("seed*_ccil.pt")
                     if (m := re.fullmatch(r"seed(\d+)_ccil\.pt", p.name))})
     if not seeds:
@@ -77,11 +94,14 @@ def main() -> None:
     per_seed = {}
     for seed in seeds:
         per_seed[seed] = {m: sensitivity(policy_net(args.run_dir / f"seed{seed}_{m}.pt", cfg, task, observations),
-                                         states, levels, task.action_low, task.action_high, generator)
+                                         states, levels, task.action_low, task.action_high,
+                                         torch.Generator().manual_seed(seed))
                           for m in METHODS if (args.run_dir / f"seed{seed}_{m}.pt").exists()}
-    record = {"task": task.name, "config": OmegaConf.to_container(cfg), "states": int(states.shape[0]),
+    record = {"task": task.name, "run_key": f"{config_hash(cfg)}-{fingerprint(demos)}", "states": int(states.shape[0]),
               "observation_levels": levels, "seeds": seeds, "per_seed": {str(s): v for s, v in per_seed.items()}}
-    print(f"{task.name}: seeds {seeds}, {states.shape[0]} expert states")
+    if args.out and args.out.exists():
+        record = merged(json.loads(args.out.read_text()), record)
+    print(f"{task.name}: seeds {record['seeds']}, {states.shape[0]} expert states")
     print("\n".join([*SENSITIVITY_HEADER, *sensitivity_rows(record)]))
     if args.out:
         write_json(args.out, record)

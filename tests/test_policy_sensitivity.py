@@ -55,6 +55,19 @@ def test_a_run_directory_gives_figures_for_every_method_and_seed(tmp_path):
     assert set(figures) == {"bc", "noisebc", "ccil"}
     assert all(v >= 0 and v == v for f in figures.values() for v in f.values())
     assert "| pendulum_cont | 1 | CCIL | " in proc.stdout
+    # seeds measured in another run directory of the same run key are kept; another key is refused
+    record["per_seed"]["7"] = figures
+    out.write_text(json.dumps(record))
+    again = subprocess.run([sys.executable, str(SCRIPT), str(run_dir), "--states", "50", "--out", str(out)],
+                           capture_output=True, text=True, cwd=REPO_ROOT)
+    assert again.returncode == 0, again.stderr[-3000:]
+    merged = json.loads(out.read_text())
+    assert merged["seeds"] == [0, 7] and merged["per_seed"]["0"] == figures  # a seed's figures are reproducible
+    assert "| pendulum_cont | 2 | CCIL | " in again.stdout
+    out.write_text(json.dumps({**merged, "run_key": "another"}))
+    refused = subprocess.run([sys.executable, str(SCRIPT), str(run_dir), "--states", "50", "--out", str(out)],
+                             capture_output=True, text=True, cwd=REPO_ROOT)
+    assert refused.returncode != 0 and refused.stderr.strip().startswith("error: the existing --out file")
 
 
 def test_a_directory_that_is_not_a_run_is_refused_in_one_line(tmp_path):
