@@ -29,6 +29,7 @@ import torch
 import torchrl
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict, TensorDictBase
+from torchrl.modules import Actor
 from torchrl.objectives import BCLoss
 from torchrl.record.loggers import Logger, get_logger
 
@@ -257,6 +258,20 @@ def generate_labels(
 
 
 # ------------------------------------------------------------------------------------------- policies
+def make_policy(cfg: DictConfig, task: TaskSpec, observations: torch.Tensor) -> Actor:
+    """The BC policy ``cfg.policy`` describes for ``task``, its input standardisation fitted on ``observations``."""
+    pcfg = cfg.policy
+    return make_bc_policy(task.obs_dim, task.action_dim, task.action_low, task.action_high, hidden=tuple(pcfg.hidden),
+                          activation=pcfg.activation, tanh_output=pcfg.tanh_output, observations=observations)
+
+
+def load_saved_policy(path: Path, cfg: DictConfig, task: TaskSpec, observations: torch.Tensor) -> Actor:
+    """A policy a run saved (``seed<N>_<method>.pt``), rebuilt from the run's config, in eval mode."""
+    policy = make_policy(cfg, task, observations)
+    policy.load_state_dict(torch.load(path, weights_only=True))
+    return policy.eval()
+
+
 def train_policy(
     method: str,
     demos: TensorDictBase,
@@ -274,10 +289,7 @@ def train_policy(
     pcfg = cfg.policy
     torch.manual_seed(seed)
     obs = demos["observation"]
-    policy = make_bc_policy(
-        task.obs_dim, task.action_dim, task.action_low, task.action_high,
-        hidden=tuple(pcfg.hidden), activation=pcfg.activation, tanh_output=pcfg.tanh_output, observations=obs,
-    )
+    policy = make_policy(cfg, task, obs)
     generators = ()
     if method == "noisebc":
         noise = StateNoise(cfg.noisebc.sigma, scale=obs.std(0), mode=cfg.noisebc.mode, seed=seed)

@@ -57,6 +57,12 @@ class StateNoise(Transform):
         return self._call(tensordict_reset)
 
 
+def perturb_observation(obs: torch.Tensor, sigma: float, generator: torch.Generator) -> torch.Tensor:
+    """The release's observation perturbation ``(1 − σ)·obs + σ·u`` with ``u ~ N(0, I)`` drawn from ``generator``."""
+    u = torch.randn(obs.shape, generator=generator, dtype=obs.dtype)
+    return (1 - sigma) * obs + sigma * u
+
+
 class EvalPerturbation(Transform):
     """The release's perturbed evaluation: ``obs ← (1−σ_o)·obs + σ_o·u`` and ``a ← (1−σ_a)·a + σ_a·v``.
 
@@ -87,8 +93,7 @@ class EvalPerturbation(Transform):
     def _apply_transform(self, obs: torch.Tensor) -> torch.Tensor:
         if self.observation_sigma == 0:
             return obs
-        u = torch.randn(obs.shape, generator=self.generator, dtype=obs.dtype)
-        return (1 - self.observation_sigma) * obs + self.observation_sigma * u
+        return perturb_observation(obs, self.observation_sigma, self.generator)
 
     def _inv_apply_transform(self, action: torch.Tensor) -> torch.Tensor:
         if self.action_sigma == 0:

@@ -7,7 +7,7 @@ demonstrations' states ``s``, it measures
 
 - the local Lipschitz figure ``‖∂π/∂s‖₂`` (spectral norm of the policy's Jacobian, raw observation units);
 - the executed action's change ``‖clip(π(s̃)) − clip(π(s))‖`` under the robustness sweep's observation
-  perturbation ``s̃ = (1 − σ)·s + σ·ξ``, ``ξ ~ N(0, I)`` (:class:`ccil_rl.transforms.EvalPerturbation`), at
+  perturbation ``s̃ = (1 − σ)·s + σ·ξ``, ``ξ ~ N(0, I)`` (:func:`ccil_rl.transforms.perturb_observation`, as in the sweep), at
   the sweep's levels (``robustness.levels`` of the run's config).
 
 Where one method loses more return than another under observation noise, these figures say whether its
@@ -29,19 +29,15 @@ from torch.func import jacrev, vmap
 from ccil_rl.artifacts import write_json
 from ccil_rl.config import METHODS, Config
 from ccil_rl.data.demos import fingerprint, load_demonstrations
-from ccil_rl.modules.policy import make_bc_policy
-from ccil_rl.pipeline import config_hash
+from ccil_rl.pipeline import config_hash, load_saved_policy
 from ccil_rl.report import SENSITIVITY_HEADER, sensitivity_rows
 from ccil_rl.tasks import get_task
+from ccil_rl.transforms import perturb_observation
 
 
 def policy_net(path: Path, cfg, task, observations: torch.Tensor) -> torch.nn.Module:
     """The saved policy's ``observation -> action`` network."""
-    pcfg = cfg.policy
-    actor = make_bc_policy(task.obs_dim, task.action_dim, task.action_low, task.action_high, hidden=tuple(pcfg.hidden),
-                           activation=pcfg.activation, tanh_output=pcfg.tanh_output, observations=observations)
-    actor.load_state_dict(torch.load(path, weights_only=True))
-    return actor.module.eval().requires_grad_(False)
+    return load_saved_policy(path, cfg, task, observations).module.requires_grad_(False)
 
 
 def sensitivity(net: torch.nn.Module, states: torch.Tensor, levels: list[float], low: torch.Tensor,
@@ -53,8 +49,7 @@ def sensitivity(net: torch.nn.Module, states: torch.Tensor, levels: list[float],
     with torch.no_grad():
         clean = net(states).clamp(low, high)
         for sigma in levels:
-            perturbed = (1 - sigma) * states + sigma * torch.randn(states.shape, generator=generator)
-            moved = (net(perturbed).clamp(low, high) - clean).norm(dim=-1)
+            moved = (net(perturb_observation(states, sigma, generator)).clamp(low, high) - clean).norm(dim=-1)
             figures[f"action_change_mean@{sigma:g}"] = float(moved.mean())
     return figures
 

@@ -27,19 +27,10 @@ from ccil_rl.artifacts import write_json
 from ccil_rl.config import Config
 from ccil_rl.data.demos import load_demonstrations
 from ccil_rl.modules.dynamics import ResidualDynamics
-from ccil_rl.modules.policy import make_bc_policy
 from ccil_rl.pipeline import (aggregate_robustness, certificate_fraction, certify_labels, generate_labels,
-                              measure_robustness)
+                              load_saved_policy, measure_robustness)
 from ccil_rl.tasks import get_task
 from ccil_rl.training import flush_denormals
-
-
-def load_policy(path: Path, cfg, task, observations: torch.Tensor) -> torch.nn.Module:
-    pcfg = cfg.policy
-    policy = make_bc_policy(task.obs_dim, task.action_dim, task.action_low, task.action_high, hidden=tuple(pcfg.hidden),
-                            activation=pcfg.activation, tanh_output=pcfg.tanh_output, observations=observations)
-    policy.load_state_dict(torch.load(path, weights_only=True))
-    return policy.eval()
 
 
 def check_labels(recorded: dict, regenerated: dict, seed: int) -> None:
@@ -86,7 +77,7 @@ def main() -> None:
         if args.only_certificates:
             certificate = certify_labels(cfg, task, labels, model, demos)
         else:
-            policies = {m: load_policy(args.run_dir / f"seed{seed}_{m}.pt", cfg, task, demos["observation"])
+            policies = {m: load_saved_policy(args.run_dir / f"seed{seed}_{m}.pt", cfg, task, demos["observation"])
                         for m in results["methods"]}
             seed_result["robustness"], certificate = measure_robustness(
                 cfg, task, policies, labels, model, demos, cfg.eval.seed_offset + seed)
