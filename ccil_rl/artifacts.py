@@ -46,6 +46,21 @@ def read_json(path: str | os.PathLike) -> dict | None:
         return None
 
 
+def merge_seed_record(path: str | os.PathLike, record: dict, same: Sequence[str]) -> dict:
+    """Write a per-seed measurement ``record`` (``seeds``, ``per_seed`` keyed by seed) to ``path``, keeping the
+    seeds an existing file there holds and ``record`` does not (seeds measured from another run directory of
+    the same run); returns what was written. Raises ``ValueError`` if the existing file differs in a ``same`` key."""
+    earlier = read_json(path)
+    if earlier is not None:
+        differing = [key for key in same if earlier.get(key) != record[key]]
+        if differing:
+            raise ValueError(f"the existing file {path} measured another {', '.join(differing)}")
+        per_seed = {**earlier["per_seed"], **record["per_seed"]}
+        record = {**record, "seeds": sorted(int(s) for s in per_seed),
+                  "per_seed": dict(sorted(per_seed.items(), key=lambda item: int(item[0])))}
+    write_json(path, record)
+    return record
+
 def save_tensors(path: str | os.PathLike, tensors: dict[str, Any]) -> None:
     """``torch.save`` atomically (state dicts and dicts of tensors)."""
     with atomic_path(path) as tmp:

@@ -257,6 +257,23 @@ def generate_labels(
     return labels, stats
 
 
+def load_saved_dynamics(path: Path, cfg: DictConfig, task: TaskSpec) -> ResidualDynamics:
+    """A dynamics model a run saved (``seed<N>_dynamics.pt``), rebuilt from the run's config, frozen."""
+    model = ResidualDynamics(task.obs_dim, task.action_dim, tuple(cfg.dynamics.hidden), cfg.dynamics.activation)
+    model.load_state_dict(torch.load(path, weights_only=True))
+    return model.requires_grad_(False)
+
+
+def check_regenerated_labels(recorded: dict, regenerated: dict) -> None:
+    """Raise ``ValueError`` unless labels regenerated from a saved model are the ones a run recorded: same
+    counts and mean distance (a changed labeler or model would otherwise be measured silently)."""
+    for key in ("generated", "accepted"):
+        if recorded[key] != regenerated[key]:
+            raise ValueError(f"{key} labels {regenerated[key]} differ from the recorded {recorded[key]}")
+    if not math.isclose(recorded["distance_mean"], regenerated["distance_mean"], rel_tol=1e-4):
+        raise ValueError(f"mean label distance {regenerated['distance_mean']} differs from the recorded "
+                         f"{recorded['distance_mean']}")
+
 # ------------------------------------------------------------------------------------------- policies
 def make_policy(cfg: DictConfig, task: TaskSpec, observations: torch.Tensor) -> Actor:
     """The BC policy ``cfg.policy`` describes for ``task``, its input standardisation fitted on ``observations``."""

@@ -16,6 +16,7 @@ import statistics
 import sys
 from collections import Counter, defaultdict
 from pathlib import Path
+from typing import Callable
 
 import matplotlib
 
@@ -271,18 +272,52 @@ def sensitivity_rows(record: dict) -> list[str]:
     return rows
 
 
-def sensitivity_table(directory: Path) -> list[str]:
-    """The policies' observation sensitivity on expert states, per task with a committed record."""
-    files = sorted((directory / "sensitivity").glob("*.json"))
+LABEL_GEOMETRY_HEADER = ["| task | seeds | labels | nearest other expert state is s*_{t−1} | distance p50 to source / to it "
+                         "| slope label–it p50 / p90 | slope consecutive expert pairs p50 / p90 |",
+                         "|---|---|---|---|---|---|---|"]
+
+
+def label_geometry_rows(record: dict) -> list[str]:
+    """The row of a ``scripts/label_geometry.py`` record: means over its seeds."""
+    per = list(record["per_seed"].values())
+
+    def mean(key: str) -> str:
+        return f"{statistics.fmean(p[key] for p in per):.3g}"
+
+    return [f"| {record['task']} | {len(per)} | {record['label_mode']}, {mean('labels')} per seed | "
+            f"{100 * statistics.fmean(p['nearest_is_previous_fraction'] for p in per):.0f}% | "
+            f"{mean('distance_to_source_p50')} / {mean('distance_to_nearest_other_p50')} | "
+            f"{mean('label_slope_p50')} / {mean('label_slope_p90')} | "
+            f"{mean('expert_slope_p50')} / {mean('expert_slope_p90')} |"]
+
+
+def records_table(directory: Path, intro: str, header: list[str], rows: Callable[[dict], list[str]]) -> list[str]:
+    """``intro`` and a table of ``rows`` from every JSON record in ``directory`` ([] without any)."""
+    files = sorted(directory.glob("*.json"))
     if not files:
         return []
-    lines = ["Policy sensitivity on the expert's states (`scripts/policy_sensitivity.py` on a run's saved "
-             "policies): the Jacobian's spectral norm `‖∂π/∂s‖₂` in raw observation units, and the executed "
-             "action's change under the sweep's observation perturbation `(1 − σ)·s + σ·ξ`; means over seeds.", "",
-             *SENSITIVITY_HEADER]
-    for path in files:
-        lines += sensitivity_rows(json.loads(path.read_text()))
-    return lines
+    return [intro, "", *header, *(row for path in files for row in rows(json.loads(path.read_text())))]
+
+
+def sensitivity_table(directory: Path) -> list[str]:
+    """The policies' observation sensitivity on expert states, per task with a committed record."""
+    return records_table(
+        directory / "sensitivity",
+        "Policy sensitivity on the expert's states (`scripts/policy_sensitivity.py` on a run's saved "
+        "policies): the Jacobian's spectral norm `‖∂π/∂s‖₂` in raw observation units, and the executed "
+        "action's change under the sweep's observation perturbation `(1 − σ)·s + σ·ξ`; means over seeds.",
+        SENSITIVITY_HEADER, sensitivity_rows)
+
+
+def label_geometry_table(directory: Path) -> list[str]:
+    """Where the labels sit among the expert's states, per task with a committed record."""
+    return records_table(
+        directory / "label_geometry",
+        "Label geometry (`scripts/label_geometry.py` on a run's saved dynamics models): for accepted labels, "
+        "how often the nearest expert state other than the label's source is the previous state of its "
+        "episode, the median distances (raw observation units), and the slope `‖Δa‖/‖Δs‖` a policy needs to "
+        "fit a label and that neighbour, against the slope between consecutive expert pairs; means over seeds.",
+        LABEL_GEOMETRY_HEADER, label_geometry_rows)
 
 
 def save_figure(fig: plt.Figure, path: Path) -> None:
@@ -527,6 +562,9 @@ def full_report(results: dict[str, dict], directory: Path, has_normalised: bool)
     sensitivity = sensitivity_table(directory)
     if sensitivity:
         lines += ["### Policy sensitivity", "", *sensitivity, ""]
+    geometry = label_geometry_table(directory)
+    if geometry:
+        lines += ["### Label geometry", "", *geometry, ""]
     lines += ["## Provenance", "", "Each results file holds its resolved config, budget, seeds, package versions "
               "and machine.", "", *provenance(results), ""]
     return "\n".join(lines)

@@ -18,15 +18,15 @@ different run directories combine); ``python -m ccil_rl.report`` tabulates the f
 from __future__ import annotations
 
 import argparse
-import json
 import re
+import sys
 from pathlib import Path
 
 import torch
 from omegaconf import OmegaConf
 from torch.func import jacrev, vmap
 
-from ccil_rl.artifacts import write_json
+from ccil_rl.artifacts import merge_seed_record
 from ccil_rl.config import METHODS, Config
 from ccil_rl.data.demos import fingerprint, load_demonstrations
 from ccil_rl.pipeline import config_hash, load_saved_policy
@@ -54,18 +54,6 @@ def sensitivity(net: torch.nn.Module, states: torch.Tensor, levels: list[float],
     return figures
 
 
-def merged(earlier: dict, record: dict) -> dict:
-    """``record`` with the seeds of an earlier record of the same measurement that it does not hold (seeds
-    whose policies were saved in another run directory of the same config and demonstrations: the run key
-    is the one the run's per-seed files carry)."""
-    same = ("task", "run_key", "states", "observation_levels")
-    if any(earlier.get(key) != record[key] for key in same):
-        raise SystemExit("error: the existing --out file measured another run config, demonstrations, state count "
-                         "or noise levels")
-    per_seed = {**earlier["per_seed"], **record["per_seed"]}
-    return {**record, "seeds": sorted(int(s) for s in per_seed), "per_seed": dict(sorted(per_seed.items(), key=lambda item: int(item[0])))}
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir", type=Path)
@@ -75,7 +63,7 @@ def main() -> None:
     args = parser.parse_args()
     config_file = args.run_dir / ".hydra" / "config.yaml"
     if not config_file.exists():
-        raise SystemExit(f"error: {config_file} not found: RUN_DIR must be a ccil_rl run directory")
+        sys.exit(f"error: {config_file} not found: RUN_DIR must be a ccil_rl run directory")
     cfg = OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.load(config_file))
     task = get_task(cfg.task.name)
     levels = [float(x) for x in cfg.robustness.levels if x > 0]
@@ -85,7 +73,7 @@ def main() -> None:
     seeds = sorted({int(m.group(1)) for p in args.run_dir.glob("seed*_ccil.pt")
                     if (m := re.fullmatch(r"seed(\d+)_ccil\.pt", p.name))})
     if not seeds:
-        raise SystemExit(f"error: no saved policies (seed<N>_ccil.pt) in {args.run_dir}")
+        sys.exit(f"error: no saved policies (seed<N>_ccil.pt) in {args.run_dir}")
     per_seed = {}
     for seed in seeds:
         per_seed[seed] = {m: sensitivity(policy_net(args.run_dir / f"seed{seed}_{m}.pt", cfg, task, observations),
@@ -94,12 +82,14 @@ def main() -> None:
                           for m in METHODS if (args.run_dir / f"seed{seed}_{m}.pt").exists()}
     record = {"task": task.name, "run_key": f"{config_hash(cfg)}-{fingerprint(demos)}", "states": int(states.shape[0]),
               "observation_levels": levels, "seeds": seeds, "per_seed": {str(s): v for s, v in per_seed.items()}}
-    if args.out and args.out.exists():
-        record = merged(json.loads(args.out.read_text()), record)
+    if args.out:
+        try:
+            record = merge_seed_record(args.out, record, same=("task", "run_key", "states", "observation_levels"))
+        except ValueError as err:
+            sys.exit(f"error: {err}")
     print(f"{task.name}: seeds {record['seeds']}, {states.shape[0]} expert states")
     print("\n".join([*SENSITIVITY_HEADER, *sensitivity_rows(record)]))
     if args.out:
-        write_json(args.out, record)
         print(f"-> {args.out}")
 
 

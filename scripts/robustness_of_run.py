@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -26,21 +25,10 @@ from tqdm import tqdm
 from ccil_rl.artifacts import write_json
 from ccil_rl.config import Config
 from ccil_rl.data.demos import load_demonstrations
-from ccil_rl.modules.dynamics import ResidualDynamics
-from ccil_rl.pipeline import (aggregate_robustness, certificate_fraction, certify_labels, generate_labels,
-                              load_saved_policy, measure_robustness)
+from ccil_rl.pipeline import (aggregate_robustness, certificate_fraction, certify_labels, check_regenerated_labels,
+                              generate_labels, load_saved_dynamics, load_saved_policy, measure_robustness)
 from ccil_rl.tasks import get_task
 from ccil_rl.training import flush_denormals
-
-
-def check_labels(recorded: dict, regenerated: dict, seed: int) -> None:
-    """The regenerated labels must be the recorded ones: same counts, same mean distance."""
-    for key in ("generated", "accepted"):
-        if recorded[key] != regenerated[key]:
-            sys.exit(f"error: seed {seed}: {key} labels {regenerated[key]} differ from the recorded {recorded[key]}")
-    if not math.isclose(recorded["distance_mean"], regenerated["distance_mean"], rel_tol=1e-4):
-        sys.exit(f"error: seed {seed}: mean label distance {regenerated['distance_mean']} differs from the recorded "
-                 f"{recorded['distance_mean']}")
 
 
 def main() -> None:
@@ -68,12 +56,12 @@ def main() -> None:
         labels, model = None, None
         dynamics_file = args.run_dir / f"seed{seed}_dynamics.pt"
         if dynamics_file.exists() and cfg.labels.dynamics == "learned":
-            state = torch.load(dynamics_file, weights_only=True)
-            model = ResidualDynamics(task.obs_dim, task.action_dim, tuple(cfg.dynamics.hidden), cfg.dynamics.activation)
-            model.load_state_dict(state)
-            model.requires_grad_(False)
+            model = load_saved_dynamics(dynamics_file, cfg, task)
             labels, stats = generate_labels(demos, cfg.labels, task, model=model, seed=seed)
-            check_labels(results["labels"]["per_seed"][results["seeds"].index(seed)], stats, seed)
+            try:
+                check_regenerated_labels(results["labels"]["per_seed"][results["seeds"].index(seed)], stats)
+            except ValueError as err:
+                sys.exit(f"error: seed {seed}: {err}")
         if args.only_certificates:
             certificate = certify_labels(cfg, task, labels, model, demos)
         else:

@@ -1,7 +1,11 @@
 """Shared fixtures: tiny linear systems, small expert demonstration sets, the repository root."""
 from __future__ import annotations
 
+import importlib.util
+import subprocess
+import sys
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 import torch
@@ -13,6 +17,27 @@ torch.set_num_threads(1)
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 D4RL_HOPPER = Path("/work/shared/data/d4rl/hopper-expert-v2_25.npz")
+
+
+def load_script(name: str) -> ModuleType:
+    """``scripts/<name>.py`` imported as a module, to test its functions directly."""
+    spec = importlib.util.spec_from_file_location(name, REPO_ROOT / "scripts" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="session")
+def pendulum_smoke_run(tmp_path_factory) -> Path:
+    """A finished one-seed ``pendulum_cont`` run directory with its saved policies and dynamics model (read-only:
+    tests that change it work on a copy)."""
+    run_dir = tmp_path_factory.mktemp("pendulum_smoke") / "run"
+    proc = subprocess.run([sys.executable, "-m", "ccil_rl", "task=pendulum_cont", "budget=smoke", "seeds=[0]",
+                           "budget.eval_episodes=2", "budget.max_policy_steps=5", "progress=false",
+                           "logger.backend=none", "threads=1", f"hydra.run.dir={run_dir}"],
+                          cwd=REPO_ROOT, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return run_dir
 
 
 @pytest.fixture(scope="session")

@@ -1,7 +1,6 @@
 """scripts/policy_sensitivity.py: exact figures on a linear policy, and a run directory end to end."""
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -9,21 +8,13 @@ import sys
 import torch
 from torch import nn
 
-from conftest import REPO_ROOT
-from test_cli import run_cli
+from conftest import REPO_ROOT, load_script
 
 SCRIPT = REPO_ROOT / "scripts" / "policy_sensitivity.py"
 
 
-def load_script():
-    spec = importlib.util.spec_from_file_location("policy_sensitivity", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_linear_policy_has_its_matrix_norm_and_the_perturbation_change():
-    script = load_script()
+    script = load_script("policy_sensitivity")
     net = nn.Linear(3, 2, bias=False).requires_grad_(False)
     net.weight.copy_(torch.tensor([[3.0, 0.0, 0.0], [0.0, 1.0, 1.0]]))
     states = torch.randn(64, 3, generator=torch.Generator().manual_seed(1))
@@ -40,11 +31,8 @@ def test_linear_policy_has_its_matrix_norm_and_the_perturbation_change():
     assert clipped["action_change_mean@0.5"] <= 0.02 * 2 ** 0.5 + 1e-7
 
 
-def test_a_run_directory_gives_figures_for_every_method_and_seed(tmp_path):
-    run_dir = tmp_path / "run"
-    proc, _ = run_cli("task=pendulum_cont", "budget=smoke", "seeds=[0]", "budget.eval_episodes=2",
-                      "budget.max_policy_steps=5", "progress=false", "logger.backend=none", "threads=1", run_dir=run_dir)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+def test_a_run_directory_gives_figures_for_every_method_and_seed(tmp_path, pendulum_smoke_run):
+    run_dir = pendulum_smoke_run
     out = tmp_path / "sensitivity.json"
     proc = subprocess.run([sys.executable, str(SCRIPT), str(run_dir), "--states", "50", "--out", str(out)],
                           capture_output=True, text=True, cwd=REPO_ROOT)
@@ -67,7 +55,7 @@ def test_a_run_directory_gives_figures_for_every_method_and_seed(tmp_path):
     out.write_text(json.dumps({**merged, "run_key": "another"}))
     refused = subprocess.run([sys.executable, str(SCRIPT), str(run_dir), "--states", "50", "--out", str(out)],
                              capture_output=True, text=True, cwd=REPO_ROOT)
-    assert refused.returncode != 0 and refused.stderr.strip().startswith("error: the existing --out file")
+    assert refused.returncode != 0 and refused.stderr.strip().startswith("error: the existing file")
 
 
 def test_a_directory_that_is_not_a_run_is_refused_in_one_line(tmp_path):

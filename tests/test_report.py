@@ -197,3 +197,17 @@ def test_sensitivity_records_get_one_row_per_method_with_means_over_seeds(tmp_pa
     assert lines[-2:] == ["| metaworld_push | 2 | BC | 15 | 0.01 / 0.1 | 0.15 / 1.5 |",
                           "| metaworld_push | 2 | CCIL | 30 | 0.01 / 0.1 | 0.15 / 1.5 |"]  # no NoiseBC row: none measured
     assert report.sensitivity_table(tmp_path / "nothing") == []
+
+
+def test_label_geometry_records_get_one_row_with_means_over_seeds(tmp_path):
+    figures = {"labels": 100, "nearest_is_previous_fraction": 0.9, "distance_to_source_p50": 0.004,
+               "distance_to_nearest_other_p50": 0.003, "label_slope_p50": 10.0, "label_slope_p90": 30.0,
+               "expert_slope_p50": 5.0, "expert_slope_p90": 15.0}
+    record = {"task": "metaworld_push", "label_mode": "backtrack", "seeds": [1, 2],
+              "per_seed": {"1": figures, "2": {**figures, "nearest_is_previous_fraction": 0.8, "label_slope_p90": 40.0}}}
+    (tmp_path / "label_geometry").mkdir()
+    (tmp_path / "label_geometry" / "metaworld_push.json").write_text(json.dumps(record))
+    lines = report.label_geometry_table(tmp_path)
+    assert lines[-1] == "| metaworld_push | 2 | backtrack, 100 per seed | 85% | 0.004 / 0.003 | 10 / 35 | 5 / 15 |"
+    assert lines[-3] == report.LABEL_GEOMETRY_HEADER[0]
+    assert report.label_geometry_table(tmp_path / "nothing") == []

@@ -130,3 +130,17 @@ def test_concurrent_jobs_on_one_run_directory_compute_each_seed_once(uninterrupt
     reference = json.loads((uninterrupted / "seeds" / "seed0.json").read_text())
     seed0.pop("timings_s"), reference.pop("timings_s")
     assert seed0 == reference
+
+
+def test_a_seed_record_merges_with_the_seeds_an_earlier_file_holds_and_refuses_another_measurement(tmp_path):
+    from ccil_rl.artifacts import merge_seed_record
+
+    path = tmp_path / "record.json"
+    first = {"task": "t", "run_key": "k", "seeds": [3], "per_seed": {"3": {"x": 1.0}}}
+    assert merge_seed_record(path, first, same=("task", "run_key")) == first
+    second = {"task": "t", "run_key": "k", "seeds": [1, 3], "per_seed": {"1": {"x": 2.0}, "3": {"x": 5.0}}}
+    merged = merge_seed_record(path, {**second, "seeds": [1], "per_seed": {"1": {"x": 2.0}}}, same=("task", "run_key"))
+    assert merged["seeds"] == [1, 3] and list(merged["per_seed"]) == ["1", "3"] and merged["per_seed"]["3"] == {"x": 1.0}
+    assert merge_seed_record(path, second, same=("task",))["per_seed"]["3"] == {"x": 5.0}  # a seed measured again wins
+    with pytest.raises(ValueError, match="measured another run_key"):
+        merge_seed_record(path, {**second, "run_key": "other"}, same=("task", "run_key"))

@@ -1,0 +1,133 @@
+"""Where a run's corrective labels sit among the expert's own states, and how steep a policy must be to fit both.
+
+``python scripts/label_geometry.py RUN_DIR [--out results/label_geometry/<task>.json] [--labels 5000]``
+
+For every seed whose dynamics model the run saved (``seed<N>_dynamics.pt``) it regenerates the seed's labels
+(deterministic given the model and the seed; their counts and mean distance must match the ones the run
+recorded in ``seeds/seed<N>.json``) and, on a random subset of the accepted ones (seeded by the seed), measures
+
+- which expert state, other than the label's own source ``s*_t``, lies nearest the label's state ``s^G``, and how
+  often that is the previous state of the same episode ``s*_{t−1}``;
+- the median distances from ``s^G`` to its source and to that nearest other expert state;
+- the slope ``‖a^G − a*_j‖ / ‖s^G − s*_j‖`` between the label and that neighbour ``j``: the local Lipschitz
+  constant any policy fitting both must reach there, against the same slope between consecutive expert pairs
+  ``‖a*_t − a*_{t−1}‖ / ‖s*_t − s*_{t−1}‖`` (the expert data's own steepness).
+
+A BackTrack label keeps the expert's action at a state one model step back, so on smooth trajectories it can land
+next to the previous expert state and its different action. Distances are in raw observation units, as in
+``scripts/policy_sensitivity.py``. Prints a markdown table (means over seeds) and writes the per-seed figures,
+merged into an existing file of the same run key; ``python -m ccil_rl.report`` tabulates ``results/label_geometry/``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+from tensordict import TensorDictBase
+
+from ccil_rl.artifacts import merge_seed_record
+from ccil_rl.config import Config
+from ccil_rl.data.demos import fingerprint, load_demonstrations
+from ccil_rl.pipeline import check_regenerated_labels, config_hash, generate_labels, load_saved_dynamics
+from ccil_rl.report import LABEL_GEOMETRY_HEADER, label_geometry_rows
+from ccil_rl.tasks import get_task
+
+QUANTILES = torch.tensor([0.5, 0.9])
+
+
+def nearest_other(points: torch.Tensor, own: torch.Tensor, reference: torch.Tensor,
+                  chunk: int = 1024) -> tuple[torch.Tensor, torch.Tensor]:
+    """Distance to, and index of, each point's nearest reference row other than its own row ``own``
+    (exact distances: labels sit within 1e-3 of expert states, below what the matmul form resolves)."""
+    distances, indices = [], []
+    for i in range(0, len(points), chunk):
+        d = torch.cdist(points[i:i + chunk], reference, compute_mode="donot_use_mm_for_euclid_dist")
+        d[torch.arange(d.shape[0]), own[i:i + chunk]] = float("inf")
+        nearest = d.min(dim=1)
+        distances.append(nearest.values)
+        indices.append(nearest.indices)
+    return torch.cat(distances), torch.cat(indices)
+
+
+def slope_quantiles(action_gap: torch.Tensor, state_gap: torch.Tensor) -> list[float]:
+    """Median and 90th percentile of ``action_gap / state_gap`` over pairs of distinct states."""
+    distinct = state_gap > 0
+    return (action_gap[distinct] / state_gap[distinct]).quantile(QUANTILES).tolist()
+
+
+def geometry(labels: TensorDictBase, demos: TensorDictBase, count: int, generator: torch.Generator) -> dict:
+    """The figures of one seed's accepted labels (``count`` of them at most, drawn with ``generator``)."""
+    accepted = labels[labels["accepted"]]
+    accepted = accepted[torch.randperm(accepted.shape[0], generator=generator)[:count]]
+    states, actions, episode = demos["observation"], demos["action"], demos["episode"]
+    source = accepted["source_index"]
+    to_other, neighbour = nearest_other(accepted["observation"], source, states)
+    to_source = (accepted["observation"] - states[source]).norm(dim=-1)
+    has_previous = (source > 0) & (episode[(source - 1).clamp(min=0)] == episode[source])
+    label_slope = slope_quantiles((accepted["action"] - actions[neighbour]).norm(dim=-1), to_other)
+    consecutive = episode[1:] == episode[:-1]
+    expert_slope = slope_quantiles((actions[1:] - actions[:-1]).norm(dim=-1)[consecutive],
+                                   (states[1:] - states[:-1]).norm(dim=-1)[consecutive])
+    return {
+        "labels": int(accepted.shape[0]),
+        "nearest_is_previous_fraction": float((neighbour == source - 1)[has_previous].float().mean()),
+        "distance_to_source_p50": float(to_source.median()),
+        "distance_to_nearest_other_p50": float(to_other.median()),
+        "label_slope_p50": label_slope[0], "label_slope_p90": label_slope[1],
+        "expert_slope_p50": expert_slope[0], "expert_slope_p90": expert_slope[1],
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--out", type=Path, default=None,
+                        help="JSON file for the per-seed figures; an existing one keeps its other seeds")
+    parser.add_argument("--labels", type=int, default=5000, help="accepted labels measured per seed")
+    args = parser.parse_args()
+    config_file = args.run_dir / ".hydra" / "config.yaml"
+    if not config_file.exists():
+        sys.exit(f"error: {config_file} not found: RUN_DIR must be a ccil_rl run directory")
+    cfg = OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.load(config_file))
+    if cfg.labels.dynamics != "learned":
+        sys.exit(f"error: the run's labels use labels.dynamics={cfg.labels.dynamics}, not a saved model")
+    torch.set_num_threads(cfg.threads or torch.get_num_threads())
+    task = get_task(cfg.task.name)
+    demos = load_demonstrations(args.run_dir / "demos.npz")
+    seeds = sorted({int(m.group(1)) for p in args.run_dir.glob("seed*_dynamics.pt")
+                    if (m := re.fullmatch(r"seed(\d+)_dynamics\.pt", p.name))})
+    if not seeds:
+        sys.exit(f"error: no saved dynamics models (seed<N>_dynamics.pt) in {args.run_dir}")
+    per_seed = {}
+    for seed in seeds:
+        seed_file = args.run_dir / "seeds" / f"seed{seed}.json"
+        if not seed_file.exists():
+            sys.exit(f"error: {seed_file} not found: the seed's recorded labels are needed to check the regenerated ones")
+        labels, stats = generate_labels(demos, cfg.labels, task,
+                                        model=load_saved_dynamics(args.run_dir / f"seed{seed}_dynamics.pt", cfg, task),
+                                        seed=seed)
+        try:
+            check_regenerated_labels(json.loads(seed_file.read_text())["labels"], stats)
+        except ValueError as err:
+            sys.exit(f"error: seed {seed}: {err}")
+        per_seed[str(seed)] = geometry(labels, demos, args.labels, torch.Generator().manual_seed(seed))
+    record = {"task": task.name, "run_key": f"{config_hash(cfg)}-{fingerprint(demos)}", "label_mode": cfg.labels.mode,
+              "labels_per_seed": args.labels, "seeds": seeds, "per_seed": per_seed}
+    if args.out:
+        try:
+            record = merge_seed_record(args.out, record, same=("task", "run_key", "labels_per_seed"))
+        except ValueError as err:
+            sys.exit(f"error: {err}")
+    print(f"{task.name}: seeds {record['seeds']}")
+    print("\n".join([*LABEL_GEOMETRY_HEADER, *label_geometry_rows(record)]))
+    if args.out:
+        print(f"-> {args.out}")
+
+
+if __name__ == "__main__":
+    main()
