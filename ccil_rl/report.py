@@ -284,7 +284,7 @@ def label_geometry_rows(record: dict) -> list[str]:
     def mean(key: str) -> str:
         return f"{statistics.fmean(p[key] for p in per):.3g}"
 
-    return [f"| {record['task']} | {len(per)} | {record['label_mode']}, {mean('labels')} per seed | "
+    return [f"| {record['task']} | {len(per)} | {record['label_mode']}, {statistics.fmean(p['labels'] for p in per):.0f} per seed | "
             f"{100 * statistics.fmean(p['nearest_is_previous_fraction'] for p in per):.0f}% | "
             f"{mean('distance_to_source_p50')} / {mean('distance_to_nearest_other_p50')} | "
             f"{mean('label_slope_p50')} / {mean('label_slope_p90')} | "

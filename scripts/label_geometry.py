@@ -29,6 +29,7 @@ from pathlib import Path
 import torch
 from omegaconf import OmegaConf
 from tensordict import TensorDictBase
+from tqdm import tqdm
 
 from ccil_rl.artifacts import merge_seed_record
 from ccil_rl.config import Config
@@ -104,7 +105,7 @@ def main() -> None:
     if not seeds:
         sys.exit(f"error: no saved dynamics models (seed<N>_dynamics.pt) in {args.run_dir}")
     per_seed = {}
-    for seed in seeds:
+    for seed in tqdm(seeds, desc=f"label geometry of {task.name}"):
         seed_file = args.run_dir / "seeds" / f"seed{seed}.json"
         if not seed_file.exists():
             sys.exit(f"error: {seed_file} not found: the seed's recorded labels are needed to check the regenerated ones")
