@@ -58,9 +58,8 @@ def test_a_run_directory_gives_figures_per_seed_and_merges(tmp_path, pendulum_sm
     seed["labels"]["accepted"] += 1
     seed_file.write_text(json.dumps(seed))
     refused = subprocess.run(command, capture_output=True, text=True, cwd=REPO_ROOT)
-    assert refused.returncode != 0
-    assert refused.stderr.strip().splitlines() == [refused.stderr.strip()]
-    assert refused.stderr.startswith("error: seed 0: accepted labels ")
+    assert refused.returncode != 0 and "Traceback" not in refused.stderr  # after the progress bar, one line
+    assert refused.stderr.strip().splitlines()[-1].startswith("error: seed 0: accepted labels ")
 
 
 def test_a_directory_that_is_not_a_run_is_refused_in_one_line(tmp_path):
