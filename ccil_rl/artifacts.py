@@ -61,6 +61,7 @@ def merge_seed_record(path: str | os.PathLike, record: dict, same: Sequence[str]
     write_json(path, record)
     return record
 
+
 def save_tensors(path: str | os.PathLike, tensors: dict[str, Any]) -> None:
     """``torch.save`` atomically (state dicts and dicts of tensors)."""
     with atomic_path(path) as tmp:

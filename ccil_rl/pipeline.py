@@ -16,6 +16,7 @@ import importlib.util
 import json
 import math
 import platform
+import re
 import shutil
 import sys
 import tempfile
@@ -34,7 +35,7 @@ from torchrl.objectives import BCLoss
 from torchrl.record.loggers import Logger, get_logger
 
 from ccil_rl.artifacts import file_lock, load_tensors, read_json, save_tensors, write_json
-from ccil_rl.config import METHODS, validate_config
+from ccil_rl.config import METHODS, Config, validate_config
 from ccil_rl.errors import ConfigError
 from ccil_rl.data.buffers import DYNAMICS_KEYS, make_buffer, make_mixed_buffer
 from ccil_rl.data.demos import (
@@ -257,6 +258,21 @@ def generate_labels(
     return labels, stats
 
 
+def load_run_directory(run_dir: Path) -> tuple[DictConfig, TaskSpec, TensorDictBase]:
+    """The config (over the schema's defaults), task and demonstrations of a finished run directory."""
+    config_file = Path(run_dir) / ".hydra" / "config.yaml"
+    if not config_file.exists():
+        raise FileNotFoundError(f"{config_file} not found: RUN_DIR must be a ccil_rl run directory")
+    cfg = OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.load(config_file))
+    return cfg, get_task(cfg.task.name), load_demonstrations(Path(run_dir) / "demos.npz")
+
+
+def saved_seeds(run_dir: Path, artefact: str) -> list[int]:
+    """The seeds whose ``seed<N>_<artefact>.pt`` (a method's policy, or ``dynamics``) a run directory holds."""
+    pattern = re.compile(rf"seed(\d+)_{re.escape(artefact)}\.pt")
+    return sorted(int(m.group(1)) for p in Path(run_dir).glob(f"seed*_{artefact}.pt") if (m := pattern.fullmatch(p.name)))
+
+
 def load_saved_dynamics(path: Path, cfg: DictConfig, task: TaskSpec) -> ResidualDynamics:
     """A dynamics model a run saved (``seed<N>_dynamics.pt``), rebuilt from the run's config, frozen."""
     model = ResidualDynamics(task.obs_dim, task.action_dim, tuple(cfg.dynamics.hidden), cfg.dynamics.activation)
@@ -273,6 +289,7 @@ def check_regenerated_labels(recorded: dict, regenerated: dict) -> None:
     if not math.isclose(recorded["distance_mean"], regenerated["distance_mean"], rel_tol=1e-4):
         raise ValueError(f"mean label distance {regenerated['distance_mean']} differs from the recorded "
                          f"{recorded['distance_mean']}")
+
 
 # ------------------------------------------------------------------------------------------- policies
 def make_policy(cfg: DictConfig, task: TaskSpec, observations: torch.Tensor) -> Actor:

@@ -22,21 +22,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 import sys
 from pathlib import Path
 
 import torch
-from omegaconf import OmegaConf
 from tensordict import TensorDictBase
 from tqdm import tqdm
 
 from ccil_rl.artifacts import merge_seed_record
-from ccil_rl.config import Config
-from ccil_rl.data.demos import fingerprint, load_demonstrations
-from ccil_rl.pipeline import check_regenerated_labels, config_hash, generate_labels, load_saved_dynamics
+from ccil_rl.data.demos import fingerprint
+from ccil_rl.pipeline import (check_regenerated_labels, config_hash, generate_labels, load_run_directory,
+                              load_saved_dynamics, saved_seeds)
 from ccil_rl.report import LABEL_GEOMETRY_HEADER, label_geometry_rows
-from ccil_rl.tasks import get_task
 
 QUANTILES = torch.tensor([0.5, 0.9])
 
@@ -91,17 +88,14 @@ def main() -> None:
                         help="JSON file for the per-seed figures; an existing one keeps its other seeds")
     parser.add_argument("--labels", type=int, default=5000, help="accepted labels measured per seed")
     args = parser.parse_args()
-    config_file = args.run_dir / ".hydra" / "config.yaml"
-    if not config_file.exists():
-        sys.exit(f"error: {config_file} not found: RUN_DIR must be a ccil_rl run directory")
-    cfg = OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.load(config_file))
+    try:
+        cfg, task, demos = load_run_directory(args.run_dir)
+    except FileNotFoundError as err:
+        sys.exit(f"error: {err}")
     if cfg.labels.dynamics != "learned":
         sys.exit(f"error: the run's labels use labels.dynamics={cfg.labels.dynamics}, not a saved model")
     torch.set_num_threads(cfg.threads or torch.get_num_threads())
-    task = get_task(cfg.task.name)
-    demos = load_demonstrations(args.run_dir / "demos.npz")
-    seeds = sorted({int(m.group(1)) for p in args.run_dir.glob("seed*_dynamics.pt")
-                    if (m := re.fullmatch(r"seed(\d+)_dynamics\.pt", p.name))})
+    seeds = saved_seeds(args.run_dir, "dynamics")
     if not seeds:
         sys.exit(f"error: no saved dynamics models (seed<N>_dynamics.pt) in {args.run_dir}")
     per_seed = {}

@@ -18,20 +18,17 @@ different run directories combine); ``python -m ccil_rl.report`` tabulates the f
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 from pathlib import Path
 
 import torch
-from omegaconf import OmegaConf
 from torch.func import jacrev, vmap
 
 from ccil_rl.artifacts import merge_seed_record
-from ccil_rl.config import METHODS, Config
-from ccil_rl.data.demos import fingerprint, load_demonstrations
-from ccil_rl.pipeline import config_hash, load_saved_policy
+from ccil_rl.config import METHODS
+from ccil_rl.data.demos import fingerprint
+from ccil_rl.pipeline import config_hash, load_run_directory, load_saved_policy, saved_seeds
 from ccil_rl.report import SENSITIVITY_HEADER, sensitivity_rows
-from ccil_rl.tasks import get_task
 from ccil_rl.transforms import perturb_observation
 
 
@@ -61,17 +58,14 @@ def main() -> None:
                         help="JSON file for the per-seed figures; an existing one keeps its other seeds")
     parser.add_argument("--states", type=int, default=5000, help="expert states sampled (fixed seed 0)")
     args = parser.parse_args()
-    config_file = args.run_dir / ".hydra" / "config.yaml"
-    if not config_file.exists():
-        sys.exit(f"error: {config_file} not found: RUN_DIR must be a ccil_rl run directory")
-    cfg = OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.load(config_file))
-    task = get_task(cfg.task.name)
+    try:
+        cfg, task, demos = load_run_directory(args.run_dir)
+    except FileNotFoundError as err:
+        sys.exit(f"error: {err}")
     levels = [float(x) for x in cfg.robustness.levels if x > 0]
-    demos = load_demonstrations(args.run_dir / "demos.npz")
     observations = demos["observation"]
     states = observations[torch.randperm(observations.shape[0], generator=torch.Generator().manual_seed(0))[:args.states]]
-    seeds = sorted({int(m.group(1)) for p in args.run_dir.glob("seed*_ccil.pt")
-                    if (m := re.fullmatch(r"seed(\d+)_ccil\.pt", p.name))})
+    seeds = saved_seeds(args.run_dir, "ccil")
     if not seeds:
         sys.exit(f"error: no saved policies (seed<N>_ccil.pt) in {args.run_dir}")
     per_seed = {}
