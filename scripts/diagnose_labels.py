@@ -28,15 +28,11 @@ from omegaconf import OmegaConf  # noqa: E402
 
 from ccil_rl.config import register_configs  # noqa: E402
 from ccil_rl.data.demos import split_episodes  # noqa: E402
+from ccil_rl.labels.neighbours import nearest_rows  # noqa: E402
 from ccil_rl.pipeline import generate_labels, prepare_demonstrations, train_dynamics, train_policy  # noqa: E402
 from ccil_rl.tasks import get_task  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def nearest_distance(points: torch.Tensor, reference: torch.Tensor, chunk: int = 4096) -> torch.Tensor:
-    """Distance from each point to its nearest reference point."""
-    return torch.cat([torch.cdist(points[i : i + chunk], reference, compute_mode="donot_use_mm_for_euclid_dist").min(1).values for i in range(0, len(points), chunk)])
 
 
 def quantiles(x: torch.Tensor) -> dict:
@@ -90,7 +86,7 @@ def main() -> None:
     with torch.no_grad():
         rollout = env.rollout(task.horizon, policy, break_when_any_done=False)
     visited = rollout["observation"].reshape(-1, task.obs_dim) / scale
-    drift = nearest_distance(visited, expert_states)
+    drift = nearest_rows(visited, expert_states)[0]
     success = task.success_fn(rollout).float().mean().item() if task.success_fn else None
 
     out = {

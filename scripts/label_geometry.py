@@ -31,25 +31,12 @@ from tqdm import tqdm
 
 from ccil_rl.artifacts import merge_seed_record
 from ccil_rl.data.demos import fingerprint
+from ccil_rl.labels.neighbours import nearest_rows
 from ccil_rl.pipeline import (check_regenerated_labels, config_hash, generate_labels, load_run_directory,
                               load_saved_dynamics, saved_seeds)
 from ccil_rl.report import LABEL_GEOMETRY_HEADER, label_geometry_rows
 
 QUANTILES = torch.tensor([0.5, 0.9])
-
-
-def nearest_other(points: torch.Tensor, own: torch.Tensor, reference: torch.Tensor,
-                  chunk: int = 1024) -> tuple[torch.Tensor, torch.Tensor]:
-    """Distance to, and index of, each point's nearest reference row other than its own row ``own``
-    (exact distances: labels sit within 1e-3 of expert states, below what the matmul form resolves)."""
-    distances, indices = [], []
-    for i in range(0, len(points), chunk):
-        d = torch.cdist(points[i:i + chunk], reference, compute_mode="donot_use_mm_for_euclid_dist")
-        d[torch.arange(d.shape[0]), own[i:i + chunk]] = float("inf")
-        nearest = d.min(dim=1)
-        distances.append(nearest.values)
-        indices.append(nearest.indices)
-    return torch.cat(distances), torch.cat(indices)
 
 
 def slope_quantiles(action_gap: torch.Tensor, state_gap: torch.Tensor) -> list[float]:
@@ -64,7 +51,7 @@ def geometry(labels: TensorDictBase, demos: TensorDictBase, count: int, generato
     accepted = accepted[torch.randperm(accepted.shape[0], generator=generator)[:count]]
     states, actions, episode = demos["observation"], demos["action"], demos["episode"]
     source = accepted["source_index"]
-    to_other, neighbour = nearest_other(accepted["observation"], source, states)
+    to_other, neighbour = nearest_rows(accepted["observation"], states, exclude=source)
     to_source = (accepted["observation"] - states[source]).norm(dim=-1)
     has_previous = (source > 0) & (episode[(source - 1).clamp(min=0)] == episode[source])
     label_slope = slope_quantiles((accepted["action"] - actions[neighbour]).norm(dim=-1), to_other)
