@@ -212,8 +212,8 @@ def robustness_table(results: dict[str, dict]) -> list[str]:
              "action, not every one). Returns: mean over seeds under the largest observation perturbation, action "
              "perturbation and mid-episode velocity kick. Certificate: share of labels whose error under the true "
              "dynamics is within their Theorem 4.2/4.3 bound.", "",
-             "| task | method | label-action error | return, observation σ | return, action σ | return, kick | labels within bound |",
-             "|---|---|---|---|---|---|---|"]
+             "| task | data | method | label-action error | return, observation σ | return, action σ | return, kick "
+             "| labels within bound |", "|---|---|---|---|---|---|---|---|"]
     for r in rows.values():
         rob = r["robustness"]
         within = r["labels"].get("certificate_within_bound_fraction")
@@ -224,7 +224,7 @@ def robustness_table(results: dict[str, dict]) -> list[str]:
             sweep = rob["perturbation"][method]
             cells = [f"{sweep[f'{kind}_return_mean'][-1]:.0f} ({sweep[f'{kind}_levels'][-1]:g})"
                      if f"{kind}_levels" in sweep else "–" for kind in KINDS]
-            lines.append(f"| {r['task']} | {NAMES[method]} | {'–' if err is None else f'{err:.3g}'} | {' | '.join(cells)} | "
+            lines.append(f"| {r['task']} | {_data_label(r)} | {NAMES[method]} | {'–' if err is None else f'{err:.3g}'} | {' | '.join(cells)} | "
                          f"{_pct(within) if method == 'ccil' and within is not None else '–'} |")
     return lines
 
@@ -240,12 +240,12 @@ def certificate_table(results: dict[str, dict]) -> list[str]:
     lines = ["Label certificates: per seed, every accepted label's model error under the true dynamics against its "
              "theorem's bound (`ccil_rl.robustness.label_certificates`); quantiles are per seed, averaged over seeds. "
              "Undetermined: labels whose true next state the simulator cannot give (a velocity at the observation's clip).",
-             "", "| task | theorem | labels checked | undetermined | within bound | error p50 / p90 | bound p50 / p90 | "
-             "truth's local state Lipschitz figure (mean, source) |", "|---|---|---|---|---|---|---|---|"]
+             "", "| task | data | theorem | labels checked | undetermined | within bound | error p50 / p90 | "
+             "bound p50 / p90 | truth's local state Lipschitz figure (mean, source) |", "|---|---|---|---|---|---|---|---|---|"]
     for name, certs in rows.items():
         mean = lambda part, q: statistics.fmean(c[part][q] for c in certs)
         source = {c.get("true_lipschitz_from", "autograd") for c in certs}
-        lines.append(f"| {results[name]['task']} | {certs[0]['theorem']} | {sum(c['labels'] for c in certs)} | "
+        lines.append(f"| {results[name]['task']} | {_data_label(results[name])} | {certs[0]['theorem']} | {sum(c['labels'] for c in certs)} | "
                      f"{sum(c.get('undetermined', 0) for c in certs)} | "
                      f"{_pct(statistics.fmean(c['within_bound_fraction'] for c in certs))} | "
                      f"{mean('measured', 'p50'):.2g} / {mean('measured', 'p90'):.2g} | "
@@ -341,7 +341,8 @@ def plot_robustness(results: dict[str, dict], path: Path) -> bool:
                 if f"{kind}_levels" in pert[method]:
                     ax.plot(pert[method][f"{kind}_levels"], pert[method][f"{kind}_return_mean"], marker="o",
                             color=f"C{i}", label=NAMES[method])
-            ax.set_title(f"{r['task']}: {kind}", fontsize=9)
+            data = "" if r["config"]["data"]["source"] == "expert" else f" ({_data_label(r)})"
+            ax.set_title(f"{r['task']}{data}: {kind}", fontsize=9)
             ax.set_xlabel("velocity impulse" if kind == "kick" else "σ")
             ax.set_ylabel("return per episode")
         axes[0][col].legend(fontsize=8)

@@ -1,6 +1,7 @@
 """The report: regenerated from committed JSON alone, deterministic, and it refreshes the README's sections."""
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import shutil
@@ -116,7 +117,7 @@ def test_robustness_figures_get_a_table_and_a_plot(workspace, tmp_path):
     (results / f"{name}.json").write_text(json.dumps(r))
     assert report.main([str(results), "--readme", "none"]) == 0
     text = (results / "README.md").read_text()
-    assert "## Robustness" in text and "| pendulum_cont | CCIL | 0.3 | -300 (0.1) | -200 (0.1) | -900 (3) | 97% |" in text
+    assert "## Robustness" in text and "| pendulum_cont | our expert | CCIL | 0.3 | -300 (0.1) | -200 (0.1) | -900 (3) | 97% |" in text
     assert (results / "robustness.png").stat().st_size > 0
 
 
@@ -156,10 +157,23 @@ def test_certificates_get_a_table_with_both_distributions(workspace):
     for c, lipschitz in zip(certs, range(len(certs))):
         c["true_state_lipschitz_mean"] = float(lipschitz)
     lines = report.certificate_table({"pendulum_cont": r})
-    assert lines[-1].startswith(f"| pendulum_cont | 4.3 | {sum(c['labels'] for c in certs)} | 7 | ")
+    assert lines[-1].startswith(f"| pendulum_cont | our expert | 4.3 | {sum(c['labels'] for c in certs)} | 7 | ")
     assert " 0.5 / " in lines[-1] and " 4.5 / " in lines[-1]  # bound p50 averaged over the ten seeds: 0..9
     assert lines[-1].endswith("| 4.5, autograd, central finite differences of the simulator |")  # mean of 0..9
     assert report.certificate_table({"metaworld": {**r, "labels": {"per_seed": [{"accepted": 3}]}}}) == []
+
+
+def test_robustness_rows_say_which_data_the_policies_learned_from(workspace):
+    """Two results of one task (our expert's and the paper's data) must not share an unlabelled row."""
+    results, _ = workspace
+    ours = report.load_results(results)["pendulum_cont"]
+    paper = copy.deepcopy(ours)
+    paper["config"]["data"]["source"] = "d4rl_paper"
+    lines = report.robustness_table({"ours": ours, "paper": paper})
+    rows = [line for line in lines if line.startswith("| pendulum_cont |")]
+    assert [row.split(" | ")[1:3] for row in rows] == [["our expert", m] for m in ("BC", "NoiseBC", "CCIL")] + [
+        ["paper's D4RL", m] for m in ("BC", "NoiseBC", "CCIL")]
+    assert rows[2].endswith(f"| {report._pct(ours['labels']['certificate_within_bound_fraction'])} |")
 
 
 def test_bound_selection_gets_a_table_and_a_plot(workspace):
