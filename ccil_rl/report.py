@@ -328,14 +328,15 @@ def save_figure(fig: plt.Figure, path: Path) -> None:
 
 
 def plot_robustness(results: dict[str, dict], path: Path) -> bool:
-    """Per task: mean return against the size of each kind of perturbation (one row per kind)."""
+    """Per task (one row each, so the figure stays readable as tasks are added): mean return against the size of
+    each kind of perturbation (one column per kind)."""
     rows = [r for r in results.values() if r.get("robustness")]
     if not rows:
         return False
-    fig, axes = plt.subplots(len(KINDS), len(rows), figsize=(3.8 * len(rows), 2.8 * len(KINDS)), squeeze=False)
-    for col, r in enumerate(rows):
+    fig, axes = plt.subplots(len(rows), len(KINDS), figsize=(3.8 * len(KINDS), 2.6 * len(rows)), squeeze=False)
+    for row, r in enumerate(rows):
         pert = r["robustness"]["perturbation"]
-        for row, kind in enumerate(KINDS):
+        for col, kind in enumerate(KINDS):
             ax = axes[row][col]
             for i, method in enumerate(m for m in METHODS if m in pert):
                 if f"{kind}_levels" in pert[method]:
@@ -345,7 +346,7 @@ def plot_robustness(results: dict[str, dict], path: Path) -> bool:
             ax.set_title(f"{r['task']}{data}: {kind}", fontsize=9)
             ax.set_xlabel("velocity impulse" if kind == "kick" else "σ")
             ax.set_ylabel("return per episode")
-        axes[0][col].legend(fontsize=8)
+        axes[row][0].legend(fontsize=8)
     save_figure(fig, path)
     return True
 
