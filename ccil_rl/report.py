@@ -73,9 +73,13 @@ def _pct(x) -> str:
     return "–" if x is None else f"{100 * x:.0f}%"
 
 
-def _data_label(result: dict) -> str:
-    source = result["config"]["data"]["source"]
+def _source_label(source: str) -> str:
+    """How the tables name a ``data.source``: whose demonstrations the policies learned from."""
     return {"expert": "our expert", "d4rl_paper": "paper's D4RL", "npz": "file"}.get(source, source)
+
+
+def _data_label(result: dict) -> str:
+    return _source_label(result["config"]["data"]["source"])
 
 
 def _method_cell(m: dict) -> str:
@@ -254,7 +258,7 @@ def certificate_table(results: dict[str, dict]) -> list[str]:
     return lines
 
 
-SENSITIVITY_HEADER = ["| task | seeds | method | ‖∂π/∂s‖₂ | σ | ‖Δa‖ at each σ |", "|---|---|---|---|---|---|"]
+SENSITIVITY_HEADER = ["| task | data | seeds | method | ‖∂π/∂s‖₂ | σ | ‖Δa‖ at each σ |", "|---|---|---|---|---|---|---|"]
 
 
 def sensitivity_rows(record: dict) -> list[str]:
@@ -266,15 +270,15 @@ def sensitivity_rows(record: dict) -> list[str]:
         if not per:
             continue
         changes = " / ".join(f"{statistics.fmean(p[f'action_change_mean@{s:g}'] for p in per):.3g}" for s in levels)
-        rows.append(f"| {record['task']} | {len(per)} | {NAMES[method]} | "
+        rows.append(f"| {record['task']} | {_source_label(record['data'])} | {len(per)} | {NAMES[method]} | "
                     f"{statistics.fmean(p['jacobian_norm_mean'] for p in per):.3g} | "
                     f"{' / '.join(f'{s:g}' for s in levels)} | {changes} |")
     return rows
 
 
-LABEL_GEOMETRY_HEADER = ["| task | seeds | labels | nearest other expert state is s*_{t−1} | distance p50 to source / to it "
-                         "| slope label–it p50 / p90 | slope consecutive expert pairs p50 / p90 |",
-                         "|---|---|---|---|---|---|---|"]
+LABEL_GEOMETRY_HEADER = ["| task | data | seeds | labels | nearest other expert state is s*_{t−1} "
+                         "| distance p50 to source / to it | slope label–it p50 / p90 | slope consecutive expert pairs p50 / p90 |",
+                         "|---|---|---|---|---|---|---|---|"]
 
 
 def label_geometry_rows(record: dict) -> list[str]:
@@ -284,7 +288,7 @@ def label_geometry_rows(record: dict) -> list[str]:
     def mean(key: str) -> str:
         return f"{statistics.fmean(p[key] for p in per):.3g}"
 
-    return [f"| {record['task']} | {len(per)} | {record['label_mode']}, {statistics.fmean(p['labels'] for p in per):.0f} per seed | "
+    return [f"| {record['task']} | {_source_label(record['data'])} | {len(per)} | {record['label_mode']}, {statistics.fmean(p['labels'] for p in per):.0f} per seed | "
             f"{100 * statistics.fmean(p['nearest_is_previous_fraction'] for p in per):.0f}% | "
             f"{mean('distance_to_source_p50')} / {mean('distance_to_nearest_other_p50')} | "
             f"{mean('label_slope_p50')} / {mean('label_slope_p90')} | "

@@ -98,11 +98,12 @@ def main() -> None:
         except ValueError as err:
             sys.exit(f"error: seed {seed}: {err}")
         per_seed[str(seed)] = geometry(labels, demos, args.labels, torch.Generator().manual_seed(seed))
-    record = {"task": task.name, "run_key": f"{config_hash(cfg)}-{fingerprint(demos)}", "label_mode": cfg.labels.mode,
+    record = {"task": task.name, "data": cfg.data.source, "run_key": f"{config_hash(cfg)}-{fingerprint(demos)}",
+              "label_mode": cfg.labels.mode,
               "labels_per_seed": args.labels, "seeds": seeds, "per_seed": per_seed}
     if args.out:
         try:
-            record = merge_seed_record(args.out, record, same=("task", "run_key", "labels_per_seed"))
+            record = merge_seed_record(args.out, record, same=("task", "data", "run_key", "labels_per_seed"))
         except ValueError as err:
             sys.exit(f"error: {err}")
     print(f"{task.name}: seeds {record['seeds']}")

@@ -74,11 +74,12 @@ def main() -> None:
                                          states, levels, task.action_low, task.action_high,
                                          torch.Generator().manual_seed(seed))
                           for m in METHODS if (args.run_dir / f"seed{seed}_{m}.pt").exists()}
-    record = {"task": task.name, "run_key": f"{config_hash(cfg)}-{fingerprint(demos)}", "states": int(states.shape[0]),
+    record = {"task": task.name, "data": cfg.data.source, "run_key": f"{config_hash(cfg)}-{fingerprint(demos)}",
+              "states": int(states.shape[0]),
               "observation_levels": levels, "seeds": seeds, "per_seed": {str(s): v for s, v in per_seed.items()}}
     if args.out:
         try:
-            record = merge_seed_record(args.out, record, same=("task", "run_key", "states", "observation_levels"))
+            record = merge_seed_record(args.out, record, same=("task", "data", "run_key", "states", "observation_levels"))
         except ValueError as err:
             sys.exit(f"error: {err}")
     print(f"{task.name}: seeds {record['seeds']}, {states.shape[0]} expert states")

@@ -41,11 +41,11 @@ def test_a_run_directory_gives_figures_per_seed_and_merges(tmp_path, pendulum_sm
     proc = subprocess.run(command, capture_output=True, text=True, cwd=REPO_ROOT)
     assert proc.returncode == 0, proc.stderr[-3000:]
     record = json.loads(out.read_text())
-    assert record["seeds"] == [0] and record["labels_per_seed"] == 200
+    assert record["data"] == "expert" and record["seeds"] == [0] and record["labels_per_seed"] == 200
     figures = record["per_seed"]["0"]
     assert 0 < figures["labels"] <= 200 and 0.0 <= figures["nearest_is_previous_fraction"] <= 1.0
     assert 0 < figures["label_slope_p50"] <= figures["label_slope_p90"]
-    assert "| pendulum_cont | 1 | " in proc.stdout
+    assert "| pendulum_cont | our expert | 1 | " in proc.stdout
     record["per_seed"]["7"] = figures
     out.write_text(json.dumps(record))
     again = subprocess.run(command, capture_output=True, text=True, cwd=REPO_ROOT)

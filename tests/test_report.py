@@ -201,15 +201,15 @@ def test_bound_selection_gets_a_table_and_a_plot(workspace):
 
 
 def test_sensitivity_records_get_one_row_per_method_with_means_over_seeds(tmp_path):
-    record = {"task": "metaworld_push", "observation_levels": [0.01, 0.1], "seeds": [1, 2], "per_seed": {
+    record = {"task": "metaworld_push", "data": "expert", "observation_levels": [0.01, 0.1], "seeds": [1, 2], "per_seed": {
         str(seed): {m: {"jacobian_norm_mean": base * seed, "action_change_mean@0.01": 0.1 * seed,
                         "action_change_mean@0.1": 1.0 * seed} for m, base in (("bc", 10.0), ("ccil", 20.0))}
         for seed in (1, 2)}}
     (tmp_path / "sensitivity").mkdir()
     (tmp_path / "sensitivity" / "metaworld_push.json").write_text(json.dumps(record))
     lines = report.sensitivity_table(tmp_path)
-    assert lines[-2:] == ["| metaworld_push | 2 | BC | 15 | 0.01 / 0.1 | 0.15 / 1.5 |",
-                          "| metaworld_push | 2 | CCIL | 30 | 0.01 / 0.1 | 0.15 / 1.5 |"]  # no NoiseBC row: none measured
+    assert lines[-2:] == ["| metaworld_push | our expert | 2 | BC | 15 | 0.01 / 0.1 | 0.15 / 1.5 |",
+                          "| metaworld_push | our expert | 2 | CCIL | 30 | 0.01 / 0.1 | 0.15 / 1.5 |"]  # no NoiseBC row: none measured
     assert report.sensitivity_table(tmp_path / "nothing") == []
 
 
@@ -217,11 +217,11 @@ def test_label_geometry_records_get_one_row_with_means_over_seeds(tmp_path):
     figures = {"labels": 100, "nearest_is_previous_fraction": 0.9, "distance_to_source_p50": 0.004,
                "distance_to_nearest_other_p50": 0.003, "label_slope_p50": 10.0, "label_slope_p90": 30.0,
                "expert_slope_p50": 5.0, "expert_slope_p90": 15.0}
-    record = {"task": "metaworld_push", "label_mode": "backtrack", "seeds": [1, 2],
+    record = {"task": "walker2d", "data": "d4rl_paper", "label_mode": "backtrack", "seeds": [1, 2],
               "per_seed": {"1": figures, "2": {**figures, "nearest_is_previous_fraction": 0.8, "label_slope_p90": 40.0}}}
     (tmp_path / "label_geometry").mkdir()
-    (tmp_path / "label_geometry" / "metaworld_push.json").write_text(json.dumps(record))
+    (tmp_path / "label_geometry" / "walker2d-d4rl_paper.json").write_text(json.dumps(record))
     lines = report.label_geometry_table(tmp_path)
-    assert lines[-1] == "| metaworld_push | 2 | backtrack, 100 per seed | 85% | 0.004 / 0.003 | 10 / 35 | 5 / 15 |"
+    assert lines[-1] == "| walker2d | paper's D4RL | 2 | backtrack, 100 per seed | 85% | 0.004 / 0.003 | 10 / 35 | 5 / 15 |"
     assert lines[-3] == report.LABEL_GEOMETRY_HEADER[0]
     assert report.label_geometry_table(tmp_path / "nothing") == []
