@@ -340,13 +340,13 @@ def plot_robustness(results: dict[str, dict], path: Path) -> bool:
     fig, axes = plt.subplots(len(rows), len(KINDS), figsize=(3.8 * len(KINDS), 2.6 * len(rows)), squeeze=False)
     for row, r in enumerate(rows):
         pert = r["robustness"]["perturbation"]
+        data = "" if r["config"]["data"]["source"] == "expert" else f" ({_data_label(r)})"
         for col, kind in enumerate(KINDS):
             ax = axes[row][col]
             for i, method in enumerate(m for m in METHODS if m in pert):
                 if f"{kind}_levels" in pert[method]:
                     ax.plot(pert[method][f"{kind}_levels"], pert[method][f"{kind}_return_mean"], marker="o",
                             color=f"C{i}", label=NAMES[method])
-            data = "" if r["config"]["data"]["source"] == "expert" else f" ({_data_label(r)})"
             ax.set_title(f"{r['task']}{data}: {kind}", fontsize=9)
             ax.set_xlabel("velocity impulse" if kind == "kick" else "σ")
             ax.set_ylabel("return per episode")

@@ -103,7 +103,7 @@ def main() -> None:
               "labels_per_seed": args.labels, "seeds": seeds, "per_seed": per_seed}
     if args.out:
         try:
-            record = merge_seed_record(args.out, record, same=("task", "data", "run_key", "labels_per_seed"))
+            record = merge_seed_record(args.out, record, same=("task", "run_key", "labels_per_seed"))
         except ValueError as err:
             sys.exit(f"error: {err}")
     print(f"{task.name}: seeds {record['seeds']}")

@@ -79,7 +79,7 @@ def main() -> None:
               "observation_levels": levels, "seeds": seeds, "per_seed": {str(s): v for s, v in per_seed.items()}}
     if args.out:
         try:
-            record = merge_seed_record(args.out, record, same=("task", "data", "run_key", "states", "observation_levels"))
+            record = merge_seed_record(args.out, record, same=("task", "run_key", "states", "observation_levels"))
         except ValueError as err:
             sys.exit(f"error: {err}")
     print(f"{task.name}: seeds {record['seeds']}, {states.shape[0]} expert states")
