@@ -267,6 +267,12 @@ def load_run_directory(run_dir: Path) -> tuple[DictConfig, TaskSpec, TensorDictB
     return cfg, get_task(cfg.task.name), load_demonstrations(Path(run_dir) / "demos.npz")
 
 
+def run_identity(cfg: DictConfig, task: TaskSpec, demos: TensorDictBase) -> dict:
+    """The head of a measurement made on a run directory: task, data source and :func:`run_key`, which a
+    record merged with another one (:func:`~ccil_rl.artifacts.merge_seed_record`) must share."""
+    return {"task": task.name, "data": cfg.data.source, "run_key": run_key(cfg, demos)}
+
+
 def saved_seeds(run_dir: Path, artefact: str) -> list[int]:
     """The seeds whose ``seed<N>_<artefact>.pt`` (a method's policy, or ``dynamics``) a run directory holds."""
     pattern = re.compile(rf"seed(\d+)_{re.escape(artefact)}\.pt")
@@ -566,6 +572,11 @@ def check_logger_backend(backend: str) -> None:
         raise ConfigError(f"logger.backend: '{backend}' needs the {package} package (pip install {package}), or use csv")
 
 
+def run_key(cfg: DictConfig, demos: TensorDictBase) -> str:
+    """``<config hash>-<demos fingerprint>``: what a finished seed's cache is keyed by."""
+    return f"{config_hash(cfg)}-{fingerprint(demos)}"
+
+
 def config_hash(cfg: DictConfig) -> str:
     container = OmegaConf.to_container(cfg, resolve=True)
     for key in _NON_RESULT_FIELDS:
@@ -631,7 +642,7 @@ def _run(cfg: DictConfig, run_dir: str | Path) -> dict:
         save_demonstrations(demos, run_dir / "demos.npz")
     timings["demos"] = time.perf_counter() - t
     # finished seeds are reused only for the same config and the very same demonstrations
-    digest = f"{config_hash(cfg)}-{fingerprint(demos)}"
+    digest = run_key(cfg, demos)
 
     per_seed = []
     for seed in seeds:

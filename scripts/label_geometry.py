@@ -30,10 +30,9 @@ from tensordict import TensorDictBase
 from tqdm import tqdm
 
 from ccil_rl.artifacts import merge_seed_record
-from ccil_rl.data.demos import fingerprint
 from ccil_rl.labels.neighbours import nearest_rows
-from ccil_rl.pipeline import (check_regenerated_labels, config_hash, generate_labels, load_run_directory,
-                              load_saved_dynamics, saved_seeds)
+from ccil_rl.pipeline import (check_regenerated_labels, generate_labels, load_run_directory, load_saved_dynamics,
+                              run_identity, saved_seeds)
 from ccil_rl.report import LABEL_GEOMETRY_HEADER, label_geometry_rows
 
 QUANTILES = torch.tensor([0.5, 0.9])
@@ -98,7 +97,7 @@ def main() -> None:
         except ValueError as err:
             sys.exit(f"error: seed {seed}: {err}")
         per_seed[str(seed)] = geometry(labels, demos, args.labels, torch.Generator().manual_seed(seed))
-    record = {"task": task.name, "data": cfg.data.source, "run_key": f"{config_hash(cfg)}-{fingerprint(demos)}",
+    record = {**run_identity(cfg, task, demos),
               "label_mode": cfg.labels.mode,
               "labels_per_seed": args.labels, "seeds": seeds, "per_seed": per_seed}
     if args.out:

@@ -26,8 +26,7 @@ from torch.func import jacrev, vmap
 
 from ccil_rl.artifacts import merge_seed_record
 from ccil_rl.config import METHODS
-from ccil_rl.data.demos import fingerprint
-from ccil_rl.pipeline import config_hash, load_run_directory, load_saved_policy, saved_seeds
+from ccil_rl.pipeline import load_run_directory, load_saved_policy, run_identity, saved_seeds
 from ccil_rl.report import SENSITIVITY_HEADER, sensitivity_rows
 from ccil_rl.transforms import perturb_observation
 
@@ -74,7 +73,7 @@ def main() -> None:
                                          states, levels, task.action_low, task.action_high,
                                          torch.Generator().manual_seed(seed))
                           for m in METHODS if (args.run_dir / f"seed{seed}_{m}.pt").exists()}
-    record = {"task": task.name, "data": cfg.data.source, "run_key": f"{config_hash(cfg)}-{fingerprint(demos)}",
+    record = {**run_identity(cfg, task, demos),
               "states": int(states.shape[0]),
               "observation_levels": levels, "seeds": seeds, "per_seed": {str(s): v for s, v in per_seed.items()}}
     if args.out:

@@ -42,6 +42,7 @@ def test_a_run_directory_gives_figures_per_seed_and_merges(tmp_path, pendulum_sm
     assert proc.returncode == 0, proc.stderr[-3000:]
     record = json.loads(out.read_text())
     assert record["data"] == "expert" and record["seeds"] == [0] and record["labels_per_seed"] == 200
+    assert record["run_key"] == json.loads((run_dir / "seeds" / "seed0.json").read_text())["config_hash"]
     figures = record["per_seed"]["0"]
     assert 0 < figures["labels"] <= 200 and 0.0 <= figures["nearest_is_previous_fraction"] <= 1.0
     assert 0 < figures["label_slope_p50"] <= figures["label_slope_p90"]
