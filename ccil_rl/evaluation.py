@@ -12,12 +12,47 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from ccil_rl.transforms import EvalPerturbation
 
 
+def alive_steps(rollout: TensorDictBase) -> torch.Tensor:
+    """``[B, T]`` mask of the steps of a ``[B, T]`` rollout up to and including each row's first done (a row
+    continues past it, reset, when rolled out with ``break_when_any_done=False``)."""
+    done = rollout.get(("next", "done")).squeeze(-1)
+    return torch.cumsum(done.int(), dim=-1) - done.int() == 0
+
+
 def episode_returns(rollout: TensorDictBase) -> torch.Tensor:
     """Sum of rewards per row of a ``[B, T]`` rollout, counting only steps up to each row's first done."""
-    reward = rollout.get(("next", "reward")).squeeze(-1)
-    done = rollout.get(("next", "done")).squeeze(-1)
-    alive = torch.cumsum(done.int(), dim=-1) - done.int() == 0
-    return (reward * alive).sum(-1)
+    return (rollout.get(("next", "reward")).squeeze(-1) * alive_steps(rollout)).sum(-1)
+
+
+def perturbed_env(
+    make_env: Callable[[int, int], EnvBase],
+    episodes: int,
+    seed: int,
+    *,
+    observation_noise: float = 0.0,
+    action_noise: float = 0.0,
+    transforms: Sequence[Transform] = (),
+) -> EnvBase:
+    """``make_env(episodes, seed)`` with ``transforms`` appended, then wrapped in :class:`EvalPerturbation`
+    when either noise is non-zero (the release's noisy evaluation, seeded by ``seed``)."""
+    env = make_env(episodes, seed)
+    if transforms:
+        env = TransformedEnv(env)
+        for transform in transforms:
+            env.append_transform(transform)
+    if observation_noise or action_noise:
+        spec = env.action_spec
+        env = TransformedEnv(
+            env,
+            EvalPerturbation(
+                observation_noise,
+                action_noise,
+                action_low=spec.space.low[0],
+                action_high=spec.space.high[0],
+                seed=seed,
+            ),
+        )
+    return env
 
 
 @torch.no_grad()
@@ -36,27 +71,12 @@ def evaluate_policy(
 ) -> dict:
     """Run ``episodes`` episodes of ``policy`` in ``make_env(episodes, seed)``; return per-episode figures.
 
-    Observation/action noise wrap the env in :class:`EvalPerturbation` (the release's noisy evaluation);
-    ``transforms`` are appended after it (e.g. a :class:`~ccil_rl.transforms.StateKick`).
+    The env is :func:`perturbed_env`'s: ``transforms`` (e.g. a :class:`~ccil_rl.transforms.StateKick`) act on
+    the env's own observations, the perturbation on what the policy then sees and does.
     ``final_success_fn`` adds ``success_at_end`` and ``success_rate_at_end`` (a second, stricter success).
     """
-    env = make_env(episodes, seed)
-    if transforms:
-        env = TransformedEnv(env)
-        for transform in transforms:
-            env.append_transform(transform)
-    if observation_noise or action_noise:
-        spec = env.action_spec
-        env = TransformedEnv(
-            env,
-            EvalPerturbation(
-                observation_noise,
-                action_noise,
-                action_low=spec.space.low[0],
-                action_high=spec.space.high[0],
-                seed=seed,
-            ),
-        )
+    env = perturbed_env(make_env, episodes, seed, observation_noise=observation_noise, action_noise=action_noise,
+                        transforms=transforms)
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         rollout = env.rollout(max_steps, policy, break_when_any_done=False)
     returns = episode_returns(rollout)

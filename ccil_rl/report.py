@@ -295,6 +295,31 @@ def label_geometry_rows(record: dict) -> list[str]:
             f"{mean('expert_slope_p50')} / {mean('expert_slope_p90')} |"]
 
 
+LABEL_REACH_HEADER = ["| task | data | seeds | label reach p50 / p90 | method | drift p50 / p90 "
+                      "| drift beyond the labels' p90 reach | nearer a label than any expert state |",
+                      "|---|---|---|---|---|---|---|---|"]
+
+
+def label_reach_rows(record: dict) -> list[str]:
+    """One row per method of a ``scripts/label_reach.py`` record: means over its seeds."""
+    per = list(record["per_seed"].values())
+    head = (f"| {record['task']} | {_source_label(record['data'])} | {len(per)} | "
+            f"{statistics.fmean(p['label_reach_p50'] for p in per):.3g} / "
+            f"{statistics.fmean(p['label_reach_p90'] for p in per):.3g} | ")
+    rows = []
+    for method in METHODS:
+        figures = [p["methods"][method] for p in per if method in p["methods"]]
+        if not figures:
+            continue
+
+        def mean(key: str) -> float:
+            return statistics.fmean(f[key] for f in figures)
+
+        rows.append(f"{head}{NAMES[method]} | {mean('drift_p50'):.3g} / {mean('drift_p90'):.3g} | "
+                    f"{100 * mean('beyond_reach_fraction'):.0f}% | {100 * mean('nearer_label_fraction'):.0f}% |")
+    return rows
+
+
 def records_table(directory: Path, intro: str, header: list[str], rows: Callable[[dict], list[str]]) -> list[str]:
     """``intro`` and a table of ``rows`` from every JSON record in ``directory`` ([] without any)."""
     files = sorted(directory.glob("*.json"))
@@ -322,6 +347,17 @@ def label_geometry_table(directory: Path) -> list[str]:
         "episode, the median distances (raw observation units), and the slope `‖Δa‖/‖Δs‖` a policy needs to "
         "fit a label and that neighbour, against the slope between consecutive expert pairs; means over seeds.",
         LABEL_GEOMETRY_HEADER, label_geometry_rows)
+
+
+def label_reach_table(directory: Path) -> list[str]:
+    """How far the labels reach against where the policies drift, per task with a committed record."""
+    return records_table(
+        directory / "label_reach",
+        "Label reach (`scripts/label_reach.py` on a run's saved models and policies): the accepted labels' "
+        "distance to their expert states, against each policy's drift, the distance of the states it visits on "
+        "validation episodes (10 per seed by default; under the evaluation's perturbation) to the nearest expert state; in units of "
+        "the expert data's per-dimension std, means over seeds.",
+        LABEL_REACH_HEADER, label_reach_rows)
 
 
 def save_figure(fig: plt.Figure, path: Path) -> None:
@@ -571,6 +607,9 @@ def full_report(results: dict[str, dict], directory: Path, has_normalised: bool)
     geometry = label_geometry_table(directory)
     if geometry:
         lines += ["### Label geometry", "", *geometry, ""]
+    label_reach = label_reach_table(directory)
+    if label_reach:
+        lines += ["### Label reach", "", *label_reach, ""]
     lines += ["## Provenance", "", "Each results file holds its resolved config, budget, seeds, package versions "
               "and machine.", "", *provenance(results), ""]
     return "\n".join(lines)

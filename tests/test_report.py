@@ -225,3 +225,21 @@ def test_label_geometry_records_get_one_row_with_means_over_seeds(tmp_path):
     assert lines[-1] == "| walker2d | paper's D4RL | 2 | backtrack, 100 per seed | 85% | 0.004 / 0.003 | 10 / 35 | 5 / 15 |"
     assert lines[-3] == report.LABEL_GEOMETRY_HEADER[0]
     assert report.label_geometry_table(tmp_path / "nothing") == []
+
+
+def test_label_reach_records_get_one_row_per_method_with_means_over_seeds(tmp_path):
+    def seed(reach_p90: float, ccil_beyond: float) -> dict:
+        figure = {"states": 50, "drift_p50": 0.5, "drift_p90": 2.0, "beyond_reach_fraction": 0.4,
+                  "nearer_label_fraction": 0.1, "validation_return_mean": -1.0}
+        return {"labels": 10, "label_reach_p50": 0.1, "label_reach_p90": reach_p90,
+                "methods": {"bc": figure, "ccil": {**figure, "beyond_reach_fraction": ccil_beyond}}}
+
+    record = {"task": "drone_flythrough", "data": "expert", "episodes": 10, "states": 50, "seeds": [1, 2],
+              "per_seed": {"1": seed(0.2, 0.2), "2": seed(0.4, 0.3)}}
+    (tmp_path / "label_reach").mkdir()
+    (tmp_path / "label_reach" / "drone_flythrough.json").write_text(json.dumps(record))
+    lines = report.label_reach_table(tmp_path)
+    assert lines[-4] == report.LABEL_REACH_HEADER[0]
+    assert lines[-2:] == ["| drone_flythrough | our expert | 2 | 0.1 / 0.3 | BC | 0.5 / 2 | 40% | 10% |",
+                          "| drone_flythrough | our expert | 2 | 0.1 / 0.3 | CCIL | 0.5 / 2 | 25% | 10% |"]
+    assert report.label_reach_table(tmp_path / "nothing") == []

@@ -1,0 +1,142 @@
+"""How far do a run's corrective labels reach, against the states its policies drift to?
+
+``python scripts/label_reach.py RUN_DIR --out results/label_reach/<task>.json``
+
+Labels can only correct drift of the size they cover. Per seed of a finished run directory this regenerates
+the labels from the saved dynamics model (checked against the recorded ones), rolls every saved policy out on
+the validation env seeds (``2 · eval.seed_offset + seed``, as the learning-curve probe; never the evaluation
+seeds) under the evaluation's perturbation, and measures, in units of the expert data's per-dimension std:
+
+- the labels' reach: each accepted label's distance to its own expert state (median, 90th percentile);
+- each policy's drift: each visited state's distance to the nearest expert state (median, 90th percentile);
+- the share of visited states beyond the labels' reach (drift above the labels' 90th percentile), and the share
+  nearer to some label than to every expert state (where the labels add coverage the expert data lacks).
+
+Visited states are the steps up to each episode's end, ``--states`` of them drawn per policy (seeded by the
+seed). An existing ``--out`` file keeps the seeds it holds and this run directory does not.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import torch
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from tqdm import tqdm
+
+from ccil_rl.artifacts import merge_seed_record
+from ccil_rl.config import METHODS
+from ccil_rl.evaluation import alive_steps, episode_returns, perturbed_env
+from ccil_rl.labels.neighbours import nearest_rows
+from ccil_rl.pipeline import (check_regenerated_labels, episode_steps, generate_labels, load_run_directory,
+                              load_saved_dynamics, load_saved_policy, run_identity, saved_seeds)
+from ccil_rl.report import LABEL_REACH_HEADER, label_reach_rows
+
+QUANTILES = torch.tensor([0.5, 0.9])
+CHUNK = 256  # visited states per exact distance block (a block against 240,000 labels is 250 MB)
+
+
+def reach(visited: dict[str, torch.Tensor], expert: torch.Tensor, labels: torch.Tensor,
+          label_sources: torch.Tensor) -> dict:
+    """The reach figures of one seed, all in the units the states are given in.
+
+    ``visited`` maps a method to the states its rollouts visited; ``expert`` holds the expert states,
+    ``labels`` the accepted labels' states and ``label_sources`` the expert state each label was made from.
+    """
+    label_reach = (labels - label_sources).norm(dim=-1).quantile(QUANTILES).tolist()
+    figures: dict = {"labels": int(labels.shape[0]), "label_reach_p50": label_reach[0],
+                     "label_reach_p90": label_reach[1], "methods": {}}
+    for method, states in visited.items():
+        to_expert = nearest_rows(states, expert, chunk=CHUNK)[0]
+        to_label = nearest_rows(states, labels, chunk=CHUNK)[0]
+        drift = to_expert.quantile(QUANTILES).tolist()
+        figures["methods"][method] = {
+            "states": int(states.shape[0]), "drift_p50": drift[0], "drift_p90": drift[1],
+            "beyond_reach_fraction": float((to_expert > label_reach[1]).float().mean()),
+            "nearer_label_fraction": float((to_label < to_expert).float().mean()),
+        }
+    return figures
+
+
+@torch.no_grad()
+def visited_states(policy, env, steps: int, count: int, generator: torch.Generator) -> tuple[torch.Tensor, float]:
+    """Up to ``count`` finite states ``policy`` visits in ``env`` before each episode ends, and its mean return."""
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        rollout = env.rollout(steps, policy, break_when_any_done=False)
+    states = rollout["observation"][alive_steps(rollout)]
+    states = states[torch.isfinite(states).all(dim=-1)]
+    if states.shape[0] > count:
+        states = states[torch.randperm(states.shape[0], generator=generator)[:count]]
+    return states, float(episode_returns(rollout).mean())
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--out", type=Path, default=None,
+                        help="JSON file for the per-seed figures; an existing one keeps its other seeds")
+    parser.add_argument("--episodes", type=int, default=10, help="validation episodes per policy and seed")
+    parser.add_argument("--states", type=int, default=5000, help="visited states measured per policy and seed")
+    args = parser.parse_args()
+    try:
+        cfg, task, demos = load_run_directory(args.run_dir)
+    except FileNotFoundError as err:
+        sys.exit(f"error: {err}")
+    if cfg.labels.dynamics != "learned":
+        sys.exit(f"error: the run's labels use labels.dynamics={cfg.labels.dynamics}, not a saved model")
+    torch.set_num_threads(cfg.threads or torch.get_num_threads())
+    seeds = saved_seeds(args.run_dir, "dynamics")
+    if not seeds:
+        sys.exit(f"error: no saved dynamics models (seed<N>_dynamics.pt) in {args.run_dir}")
+    observations = demos["observation"]
+    scale = observations.std(0).clamp_min(1e-8)  # a constant dimension adds no distance
+    steps = episode_steps(cfg, task)
+    per_seed = {}
+    for seed in tqdm(seeds, desc=f"label reach of {task.name}"):
+        seed_file = args.run_dir / "seeds" / f"seed{seed}.json"
+        if not seed_file.exists():
+            sys.exit(f"error: {seed_file} not found: the seed's recorded labels are needed to check the regenerated ones")
+        labels, stats = generate_labels(demos, cfg.labels, task,
+                                        model=load_saved_dynamics(args.run_dir / f"seed{seed}_dynamics.pt", cfg, task),
+                                        seed=seed)
+        try:
+            check_regenerated_labels(json.loads(seed_file.read_text())["labels"], stats)
+        except ValueError as err:
+            sys.exit(f"error: seed {seed}: {err}")
+        accepted = labels[labels["accepted"]]
+        if accepted.shape[0] == 0:
+            sys.exit(f"error: seed {seed} accepted no labels: there is no reach to measure")
+        generator = torch.Generator().manual_seed(seed)
+        visited, returns = {}, {}
+        for method in METHODS:
+            path = args.run_dir / f"seed{seed}_{method}.pt"
+            if not path.exists():
+                continue
+            env = perturbed_env(task.make_env, args.episodes, 2 * cfg.eval.seed_offset + seed,
+                                observation_noise=cfg.eval.observation_noise, action_noise=cfg.eval.action_noise)
+            states, returns[method] = visited_states(load_saved_policy(path, cfg, task, observations), env, steps,
+                                                     args.states, generator)
+            env.close()
+            visited[method] = states / scale
+        figures = reach(visited, observations / scale, accepted["observation"] / scale,
+                        observations[accepted["source_index"]] / scale)
+        for method, value in returns.items():
+            figures["methods"][method]["validation_return_mean"] = value
+        per_seed[str(seed)] = figures
+    record = {**run_identity(cfg, task, demos), "episodes": args.episodes, "states": args.states,
+              "seeds": seeds, "per_seed": per_seed}
+    if args.out:
+        try:
+            record = merge_seed_record(args.out, record, same=("task", "run_key", "episodes", "states"))
+        except ValueError as err:
+            sys.exit(f"error: {err}")
+    print(f"{task.name}: seeds {record['seeds']}")
+    print("\n".join([*LABEL_REACH_HEADER, *label_reach_rows(record)]))
+    if args.out:
+        print(f"-> {args.out}")
+
+
+if __name__ == "__main__":
+    main()
