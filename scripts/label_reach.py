@@ -79,6 +79,8 @@ def main() -> None:
                         help="JSON file for the per-seed figures; an existing one keeps its other seeds")
     parser.add_argument("--episodes", type=int, default=10, help="validation episodes per policy and seed")
     parser.add_argument("--states", type=int, default=5000, help="visited states measured per policy and seed")
+    parser.add_argument("--seeds", type=int, nargs="+", default=None,
+                        help="seeds to measure (default: every seed with a saved dynamics model)")
     args = parser.parse_args()
     try:
         cfg, task, demos = load_run_directory(args.run_dir)
@@ -87,9 +89,11 @@ def main() -> None:
     if cfg.labels.dynamics != "learned":
         sys.exit(f"error: the run's labels use labels.dynamics={cfg.labels.dynamics}, not a saved model")
     torch.set_num_threads(cfg.threads or torch.get_num_threads())
-    seeds = saved_seeds(args.run_dir, "dynamics")
-    if not seeds:
-        sys.exit(f"error: no saved dynamics models (seed<N>_dynamics.pt) in {args.run_dir}")
+    saved = saved_seeds(args.run_dir, "dynamics")
+    seeds = sorted(args.seeds) if args.seeds else saved
+    if not seeds or not set(seeds) <= set(saved):
+        sys.exit(f"error: no saved dynamics model (seed<N>_dynamics.pt) in {args.run_dir} for seeds "
+                 f"{sorted(set(seeds) - set(saved)) or 'any'}")
     observations = demos["observation"]
     scale = observations.std(0).clamp_min(1e-8)  # a constant dimension adds no distance
     steps = episode_steps(cfg, task)

@@ -47,6 +47,10 @@ def test_a_run_directory_gives_figures_for_every_policy_and_seed(tmp_path, pendu
     again = subprocess.run(command, capture_output=True, text=True, cwd=REPO_ROOT)
     assert again.returncode == 0, again.stderr[-3000:]
     assert json.loads(out.read_text())["per_seed"]["0"] == figures  # reproducible
+    missing = subprocess.run([*command, "--seeds", "0", "5"], capture_output=True, text=True, cwd=REPO_ROOT)
+    assert missing.returncode != 0
+    assert missing.stderr.strip() == (f"error: no saved dynamics model (seed<N>_dynamics.pt) in {pendulum_smoke_run} "
+                                      "for seeds [5]")
 
 
 def test_a_directory_that_is_not_a_run_is_refused_in_one_line(tmp_path):
