@@ -35,23 +35,14 @@ def perturbed_env(
 ) -> EnvBase:
     """``make_env(episodes, seed)`` with ``transforms`` appended, then wrapped in :class:`EvalPerturbation`
     when either noise is non-zero (the release's noisy evaluation, seeded by ``seed``)."""
-    env = make_env(episodes, seed)
-    if transforms:
-        env = TransformedEnv(env)
-        for transform in transforms:
-            env.append_transform(transform)
+    # a new TransformedEnv over the env's own transforms (cloned: an env ``make_env`` hands out again keeps its own)
+    env = TransformedEnv(make_env(episodes, seed), auto_unwrap=True)
+    for transform in transforms:
+        env.append_transform(transform)
     if observation_noise or action_noise:
-        spec = env.action_spec
-        env = TransformedEnv(
-            env,
-            EvalPerturbation(
-                observation_noise,
-                action_noise,
-                action_low=spec.space.low[0],
-                action_high=spec.space.high[0],
-                seed=seed,
-            ),
-        )
+        low, high = env.action_spec.space.low[0], env.action_spec.space.high[0]
+        env.append_transform(EvalPerturbation(observation_noise, action_noise, action_low=low, action_high=high,
+                                              seed=seed))
     return env
 
 

@@ -153,3 +153,15 @@ def test_eval_perturbation_does_not_change_the_physics():
         u = torch.randn(true.shape, generator=g)
         torch.testing.assert_close(rollout["observation"][:, t], (1 - sigma) * true + sigma * u)
         true = pendulum_step(true, rollout["action"][:, t])
+
+
+def test_perturbed_env_leaves_the_env_it_wraps_as_it_was():
+    from ccil_rl.evaluation import perturbed_env
+
+    env = make_pendulum_env(num_envs=2, seed=0)  # an env a factory might hand out twice
+    before = repr(env.transform)
+    first = perturbed_env(lambda n, s: env, 2, 0, observation_noise=0.1, action_noise=0.1)
+    second = perturbed_env(lambda n, s: env, 2, 0, observation_noise=0.1, action_noise=0.1)
+    assert repr(env.transform) == before
+    assert sum(isinstance(t, EvalPerturbation) for t in second.transform) == 1  # not stacked on the first's
+    assert first.base_env is env.base_env
