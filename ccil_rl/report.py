@@ -355,8 +355,8 @@ def label_reach_table(directory: Path) -> list[str]:
         directory / "label_reach",
         "Label reach (`scripts/label_reach.py` on a run's saved models and policies): the accepted labels' "
         "distance to their expert states, against each policy's drift, the distance of the states it visits on "
-        "validation episodes (10 per seed by default; under the evaluation's perturbation) to the nearest expert state; in units of "
-        "the expert data's per-dimension std, means over seeds.",
+        "validation episodes (10 per seed by default; under the evaluation's perturbation) to the nearest expert state; in the "
+        "policies' input units (the expert data's per-dimension std), means over seeds.",
         LABEL_REACH_HEADER, label_reach_rows)
 
 

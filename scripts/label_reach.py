@@ -5,7 +5,8 @@
 Labels can only correct drift of the size they cover. Per seed of a finished run directory this regenerates
 the labels from the saved dynamics model (checked against the recorded ones), rolls every saved policy out on
 the validation env seeds (``2 · eval.seed_offset + seed``, as the learning-curve probe; never the evaluation
-seeds) under the evaluation's perturbation, and measures, in units of the expert data's per-dimension std:
+seeds) under the evaluation's perturbation, and measures, in the policies' own input units (the expert data's
+per-dimension std, as the policies standardise their observations):
 
 - the labels' reach: each accepted label's distance to its own expert state (median, 90th percentile);
 - each policy's drift: each visited state's distance to the nearest expert state (median, 90th percentile);
@@ -30,6 +31,7 @@ from ccil_rl.artifacts import merge_seed_record
 from ccil_rl.config import METHODS
 from ccil_rl.evaluation import alive_steps, episode_returns, perturbed_env
 from ccil_rl.labels.neighbours import nearest_rows
+from ccil_rl.modules.normalization import Normalizer
 from ccil_rl.pipeline import (check_regenerated_labels, episode_steps, generate_labels, load_run_directory,
                               load_saved_dynamics, load_saved_policy, run_identity, saved_seeds)
 from ccil_rl.report import LABEL_REACH_HEADER, label_reach_rows
@@ -95,7 +97,7 @@ def main() -> None:
         sys.exit(f"error: no saved dynamics model (seed<N>_dynamics.pt) in {args.run_dir} for seeds "
                  f"{sorted(set(seeds) - set(saved)) or 'any'}")
     observations = demos["observation"]
-    scale = observations.std(0).clamp_min(1e-8)  # a constant dimension adds no distance
+    scale = Normalizer(task.obs_dim).fit(observations).scale  # the policies' own input units
     steps = episode_steps(cfg, task)
     per_seed = {}
     for seed in tqdm(seeds, desc=f"label reach of {task.name}"):
