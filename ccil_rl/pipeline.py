@@ -297,6 +297,20 @@ def check_regenerated_labels(recorded: dict, regenerated: dict) -> None:
                          f"{recorded['distance_mean']}")
 
 
+def regenerate_saved_labels(run_dir: Path, cfg: DictConfig, task: TaskSpec, demos: TensorDictBase,
+                            seed: int) -> TensorDictBase:
+    """A finished seed's labels, regenerated from its saved dynamics model and checked against the ones its seed
+    file recorded (:func:`check_regenerated_labels`). Raises ``FileNotFoundError`` without the seed file and
+    ``ValueError`` when the labels differ."""
+    seed_file = Path(run_dir) / "seeds" / f"seed{seed}.json"
+    if not seed_file.exists():
+        raise FileNotFoundError(f"{seed_file} not found: the seed's recorded labels are needed to check the regenerated ones")
+    model = load_saved_dynamics(Path(run_dir) / f"seed{seed}_dynamics.pt", cfg, task)
+    labels, stats = generate_labels(demos, cfg.labels, task, model=model, seed=seed)
+    check_regenerated_labels(json.loads(seed_file.read_text())["labels"], stats)
+    return labels
+
+
 # ------------------------------------------------------------------------------------------- policies
 def make_policy(cfg: DictConfig, task: TaskSpec, observations: torch.Tensor) -> Actor:
     """The BC policy ``cfg.policy`` describes for ``task``, its input standardisation fitted on ``observations``."""

@@ -21,7 +21,6 @@ merged into an existing file of the same run key; ``python -m ccil_rl.report`` t
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -31,8 +30,7 @@ from tqdm import tqdm
 
 from ccil_rl.artifacts import merge_seed_record
 from ccil_rl.labels.neighbours import nearest_rows
-from ccil_rl.pipeline import (check_regenerated_labels, generate_labels, load_run_directory, load_saved_dynamics,
-                              run_identity, saved_seeds)
+from ccil_rl.pipeline import load_run_directory, regenerate_saved_labels, run_identity, saved_seeds
 from ccil_rl.report import LABEL_GEOMETRY_HEADER, label_geometry_rows
 
 QUANTILES = torch.tensor([0.5, 0.9])
@@ -86,14 +84,10 @@ def main() -> None:
         sys.exit(f"error: no saved dynamics models (seed<N>_dynamics.pt) in {args.run_dir}")
     per_seed = {}
     for seed in tqdm(seeds, desc=f"label geometry of {task.name}"):
-        seed_file = args.run_dir / "seeds" / f"seed{seed}.json"
-        if not seed_file.exists():
-            sys.exit(f"error: {seed_file} not found: the seed's recorded labels are needed to check the regenerated ones")
-        labels, stats = generate_labels(demos, cfg.labels, task,
-                                        model=load_saved_dynamics(args.run_dir / f"seed{seed}_dynamics.pt", cfg, task),
-                                        seed=seed)
         try:
-            check_regenerated_labels(json.loads(seed_file.read_text())["labels"], stats)
+            labels = regenerate_saved_labels(args.run_dir, cfg, task, demos, seed)
+        except FileNotFoundError as err:
+            sys.exit(f"error: {err}")
         except ValueError as err:
             sys.exit(f"error: seed {seed}: {err}")
         per_seed[str(seed)] = geometry(labels, demos, args.labels, torch.Generator().manual_seed(seed))

@@ -19,7 +19,6 @@ seed). An existing ``--out`` file keeps the seeds it holds and this run director
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -32,8 +31,8 @@ from ccil_rl.config import METHODS
 from ccil_rl.evaluation import alive_steps, episode_returns, perturbed_env
 from ccil_rl.labels.neighbours import nearest_rows
 from ccil_rl.modules.normalization import Normalizer
-from ccil_rl.pipeline import (check_regenerated_labels, episode_steps, generate_labels, load_run_directory,
-                              load_saved_dynamics, load_saved_policy, run_identity, saved_seeds)
+from ccil_rl.pipeline import (episode_steps, load_run_directory, load_saved_policy, regenerate_saved_labels,
+                              run_identity, saved_seeds)
 from ccil_rl.report import LABEL_REACH_HEADER, label_reach_rows
 
 QUANTILES = torch.tensor([0.5, 0.9])
@@ -101,14 +100,10 @@ def main() -> None:
     steps = episode_steps(cfg, task)
     per_seed = {}
     for seed in tqdm(seeds, desc=f"label reach of {task.name}"):
-        seed_file = args.run_dir / "seeds" / f"seed{seed}.json"
-        if not seed_file.exists():
-            sys.exit(f"error: {seed_file} not found: the seed's recorded labels are needed to check the regenerated ones")
-        labels, stats = generate_labels(demos, cfg.labels, task,
-                                        model=load_saved_dynamics(args.run_dir / f"seed{seed}_dynamics.pt", cfg, task),
-                                        seed=seed)
         try:
-            check_regenerated_labels(json.loads(seed_file.read_text())["labels"], stats)
+            labels = regenerate_saved_labels(args.run_dir, cfg, task, demos, seed)
+        except FileNotFoundError as err:
+            sys.exit(f"error: {err}")
         except ValueError as err:
             sys.exit(f"error: seed {seed}: {err}")
         accepted = labels[labels["accepted"]]
