@@ -88,6 +88,7 @@ class PolicyConfig:
     hidden: list[int] = field(default_factory=lambda: [64, 64])
     activation: str = "relu"
     tanh_output: bool = False
+    obs_std_eps: float = 0.0  # added to the input standardisation's std (d3rlpy's scaler: 1e-3)
     epochs: float = 100  # passes over the expert data; every method gets the same number of steps
     batch_size: int = 512
     lr: float = 1e-3
@@ -187,6 +188,7 @@ def validate_config(cfg: Any) -> None:
     for name, value in (
         ("dynamics.penalty_weight", d.penalty_weight), ("dynamics.slack_cost", d.slack_cost),
         ("dynamics.weight_decay", d.weight_decay), ("dynamics.epochs", d.epochs), ("policy.epochs", pol.epochs),
+        ("policy.obs_std_eps", pol.obs_std_eps),
         ("labels.action_noise", lab.action_noise), ("noisebc.sigma", nb.sigma),
         ("eval.observation_noise", cfg.eval.observation_noise), ("eval.action_noise", cfg.eval.action_noise),
     ):

@@ -67,6 +67,9 @@ from ccil_rl.transforms import StateKick, StateNoise
 RESULTS_VERSION = 1
 # config fields that do not change results
 _NON_RESULT_FIELDS = ("progress", "resume", "seeds", "logger", "threads", "video", "checkpoint_every")
+# fields added after runs were cached, with the value that reproduces the behaviour from before they existed:
+# left out of the hash at that value, so finished seeds of earlier runs stay valid
+_LATER_FIELDS = {("policy", "obs_std_eps"): 0.0}
 
 
 # ---------------------------------------------------------------------------------------------- demos
@@ -316,7 +319,8 @@ def make_policy(cfg: DictConfig, task: TaskSpec, observations: torch.Tensor) -> 
     """The BC policy ``cfg.policy`` describes for ``task``, its input standardisation fitted on ``observations``."""
     pcfg = cfg.policy
     return make_bc_policy(task.obs_dim, task.action_dim, task.action_low, task.action_high, hidden=tuple(pcfg.hidden),
-                          activation=pcfg.activation, tanh_output=pcfg.tanh_output, observations=observations)
+                          activation=pcfg.activation, tanh_output=pcfg.tanh_output, obs_std_eps=pcfg.obs_std_eps,
+                          observations=observations)
 
 
 def load_saved_policy(path: Path, cfg: DictConfig, task: TaskSpec, observations: torch.Tensor) -> Actor:
@@ -595,6 +599,9 @@ def config_hash(cfg: DictConfig) -> str:
     container = OmegaConf.to_container(cfg, resolve=True)
     for key in _NON_RESULT_FIELDS:
         container.pop(key, None)
+    for (group, key), earlier in _LATER_FIELDS.items():
+        if container.get(group, {}).get(key, earlier) == earlier:
+            container.get(group, {}).pop(key, None)
     return _short_hash(container)
 
 

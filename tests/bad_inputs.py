@@ -107,6 +107,7 @@ def _const(*overrides: str) -> Callable[[Path], list[str]]:
 CASES: dict[str, tuple[str, Callable[[Path], list[str]], str]] = {
     "unknown_task": ("unknown task name", _const("task.name=nope"), "task.name"),
     "negative_epochs": ("negative epochs", _const("dynamics.epochs=-1"), "dynamics.epochs"),
+    "negative_std_eps": ("a negative std offset", _const("policy.obs_std_eps=-1e-3"), "policy.obs_std_eps"),
     "negative_epsilon": ("ε_rej < 0", _const("labels.max_distance=-0.1"), "labels.max_distance"),
     "quantile_outside": ("error quantile outside [0, 1]", _const("labels.error_quantile=1.5"), "labels.error_quantile"),
     "bad_choice": ("unknown label mode", _const("labels.mode=sideways"), "labels.mode"),

@@ -144,3 +144,17 @@ def test_a_seed_record_merges_with_the_seeds_an_earlier_file_holds_and_refuses_a
     assert merge_seed_record(path, second, same=("task",))["per_seed"]["3"] == {"x": 5.0}  # a seed measured again wins
     with pytest.raises(ValueError, match="measured another run_key"):
         merge_seed_record(path, {**second, "run_key": "other"}, same=("task", "run_key"))
+
+
+def test_a_field_added_later_keeps_earlier_runs_valid_at_its_old_behaviour_and_changes_the_key_otherwise():
+    from omegaconf import OmegaConf
+
+    from ccil_rl.config import Config
+    from ccil_rl.pipeline import config_hash
+
+    cfg = OmegaConf.merge(OmegaConf.structured(Config), {"task": {"name": "pendulum_cont"}, "budget": {"name": "smoke"}})
+    earlier = OmegaConf.to_container(cfg)
+    del earlier["policy"]["obs_std_eps"]  # as a run from before the field existed recorded it
+    assert config_hash(OmegaConf.create(earlier)) == config_hash(cfg)
+    cfg.policy.obs_std_eps = 1e-3
+    assert config_hash(OmegaConf.create(earlier)) != config_hash(cfg)

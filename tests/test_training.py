@@ -162,6 +162,18 @@ def test_bc_tanh_output_stays_in_the_box():
     assert (action.abs() <= 3.0).all()
 
 
+def test_obs_std_eps_bounds_how_far_a_barely_varying_input_is_magnified():
+    data = _linear_data(64)
+    data["observation"][:, 2] = 1e-5 * torch.tensor([1.0, -1.0]).repeat(32)  # varies, but hardly (std ≈ 1e-5)
+    plain = make_bc_policy(3, 1, LOW, HIGH, observations=data["observation"]).module.obs_norm
+    offset = make_bc_policy(3, 1, LOW, HIGH, obs_std_eps=1e-3, observations=data["observation"]).module.obs_norm
+    std = data["observation"].std(0)
+    torch.testing.assert_close(plain.scale, std)
+    torch.testing.assert_close(offset.scale, std + 1e-3)
+    drift = torch.tensor([[0.0, 0.0, 0.01]])
+    assert float(plain(drift)[0, 2]) > 50 * float(offset(drift)[0, 2]) > 0  # ~1e3 σ against ~10
+
+
 def _train_once(seed):
     torch.manual_seed(seed)
     data = _linear_data(256)

@@ -6,21 +6,28 @@ from torch import nn
 
 
 class Normalizer(nn.Module):
-    """``(x − loc) / scale`` with statistics stored as buffers (saved with the model's state dict)."""
+    """``(x − loc) / scale`` with statistics stored as buffers (saved with the model's state dict).
 
-    def __init__(self, dim: int, min_scale: float = 1e-6) -> None:
+    ``std_eps`` is added to every fitted standard deviation (d3rlpy's standard scaler adds 1e-3): it bounds how
+    strongly a dimension the data hardly varies magnifies a small departure from it.
+    """
+
+    def __init__(self, dim: int, min_scale: float = 1e-6, std_eps: float = 0.0) -> None:
         super().__init__()
+        if std_eps < 0:
+            raise ValueError(f"std_eps must be non-negative, got {std_eps}")
         self.min_scale = min_scale
+        self.std_eps = std_eps
         self.register_buffer("loc", torch.zeros(dim))
         self.register_buffer("scale", torch.ones(dim))
 
     @torch.no_grad()
     def fit(self, data: torch.Tensor) -> "Normalizer":
-        """Mean and standard deviation over the leading dimension; constant dimensions get scale 1."""
+        """Mean and standard deviation (+ ``std_eps``) over the leading dimension; constant dimensions get scale 1."""
         data = data.reshape(-1, data.shape[-1]).float()
         std = data.std(0) if data.shape[0] > 1 else torch.ones(data.shape[-1])
         self.loc.copy_(data.mean(0))
-        self.scale.copy_(torch.where(std > self.min_scale, std, torch.ones_like(std)))
+        self.scale.copy_(torch.where(std > self.min_scale, std + self.std_eps, torch.ones_like(std)))
         return self
 
     @torch.no_grad()
