@@ -11,7 +11,9 @@ per-dimension std, as the policies standardise their observations):
 - the labels' reach: each accepted label's distance to its own expert state (median, 90th percentile);
 - each policy's drift: each visited state's distance to the nearest expert state (median, 90th percentile);
 - the share of visited states beyond the labels' reach (drift above the labels' 90th percentile), and the share
-  nearer to some label than to every expert state (where the labels add coverage the expert data lacks).
+  nearer to some label than to every expert state (where the labels add coverage the expert data lacks);
+- per observation dimension, the median distance of the visited states from the expert data's mean: the size of
+  the policy's standardised input, which says in which dimensions the drift lives.
 
 Visited states are the steps up to each episode's end, ``--states`` of them drawn per policy (seeded by the
 seed). An existing ``--out`` file keeps the seeds it holds and this run directory does not.
@@ -49,6 +51,7 @@ def reach(visited: dict[str, torch.Tensor], expert: torch.Tensor, labels: torch.
     label_reach = (labels - label_sources).norm(dim=-1).quantile(QUANTILES).tolist()
     figures: dict = {"labels": int(labels.shape[0]), "label_reach_p50": label_reach[0],
                      "label_reach_p90": label_reach[1], "methods": {}}
+    centre = expert.mean(0)
     for method, states in visited.items():
         to_expert = nearest_rows(states, expert, chunk=CHUNK)[0]
         to_label = nearest_rows(states, labels, chunk=CHUNK)[0]
@@ -57,8 +60,23 @@ def reach(visited: dict[str, torch.Tensor], expert: torch.Tensor, labels: torch.
             "states": int(states.shape[0]), "drift_p50": drift[0], "drift_p90": drift[1],
             "beyond_reach_fraction": float((to_expert > label_reach[1]).float().mean()),
             "nearer_label_fraction": float((to_label < to_expert).float().mean()),
+            "input_offset_p50": (states - centre).abs().median(0).values.tolist(),
         }
     return figures
+
+
+def largest_input_offsets(record: dict, count: int = 3) -> list[str]:
+    """Per method, the ``count`` observation dimensions with the largest median input offset (mean over seeds)."""
+    lines = []
+    for method in METHODS:
+        offsets = [p["methods"][method]["input_offset_p50"] for p in record["per_seed"].values()
+                   if "input_offset_p50" in p["methods"].get(method, {})]
+        if offsets:
+            mean = torch.tensor(offsets).mean(0)
+            top = mean.argsort(descending=True)[:count].tolist()
+            lines.append(f"{method}: largest median input offsets (dimension: offset) "
+                         + ", ".join(f"{d}: {mean[d]:.3g}" for d in top))
+    return lines
 
 
 @torch.no_grad()
@@ -96,7 +114,7 @@ def main() -> None:
         sys.exit(f"error: no saved dynamics model (seed<N>_dynamics.pt) in {args.run_dir} for seeds "
                  f"{sorted(set(seeds) - set(saved)) or 'any'}")
     observations = demos["observation"]
-    scale = Normalizer(task.obs_dim).fit(observations).scale  # the policies' own input units
+    scale = Normalizer(task.obs_dim, std_eps=cfg.policy.obs_std_eps).fit(observations).scale  # the policies' input units
     steps = episode_steps(cfg, task)
     per_seed = {}
     for seed in tqdm(seeds, desc=f"label reach of {task.name}"):
@@ -135,6 +153,7 @@ def main() -> None:
             sys.exit(f"error: {err}")
     print(f"{task.name}: seeds {record['seeds']}")
     print("\n".join([*LABEL_REACH_HEADER, *label_reach_rows(record)]))
+    print("\n".join(largest_input_offsets(record)))
     if args.out:
         print(f"-> {args.out}")
 

@@ -27,6 +27,10 @@ def test_hand_placed_states_give_their_reach_drift_and_coverage():
     bc = figures["methods"]["bc"]
     assert bc["states"] == 3 and bc["drift_p50"] == pytest.approx(1.5) and bc["drift_p90"] == pytest.approx(4.3)
     assert bc["beyond_reach_fraction"] == pytest.approx(1 / 3) and bc["nearer_label_fraction"] == pytest.approx(2 / 3)
+    # offsets from the expert mean (5, 0): |5|, |−3.5|, |−5| and 0, 0, |−5| -> medians 5 and 0
+    assert bc["input_offset_p50"] == pytest.approx([5.0, 0.0])
+    assert script.largest_input_offsets({"per_seed": {"0": figures}}, count=1) == [
+        "bc: largest median input offsets (dimension: offset) 0: 5"]
 
 
 def test_a_run_directory_gives_figures_for_every_policy_and_seed(tmp_path, pendulum_smoke_run):
@@ -44,6 +48,8 @@ def test_a_run_directory_gives_figures_for_every_policy_and_seed(tmp_path, pendu
         assert method["states"] == 300  # 2 episodes × 500 steps, 300 drawn
         assert 0 <= method["drift_p50"] <= method["drift_p90"] and 0 <= method["beyond_reach_fraction"] <= 1
     assert "| pendulum_cont | our expert | 1 | " in proc.stdout and "| CCIL |" in proc.stdout
+    assert "ccil: largest median input offsets" in proc.stdout
+    assert all(len(m["input_offset_p50"]) == 3 for m in figures["methods"].values())  # cos θ, sin θ, θ̇
     again = subprocess.run(command, capture_output=True, text=True, cwd=REPO_ROOT)
     assert again.returncode == 0, again.stderr[-3000:]
     assert json.loads(out.read_text())["per_seed"]["0"] == figures  # reproducible
