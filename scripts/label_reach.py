@@ -66,7 +66,9 @@ def reach(visited: dict[str, torch.Tensor], expert: torch.Tensor, labels: torch.
 
 
 def largest_input_offsets(record: dict, count: int = 3) -> list[str]:
-    """Per method, the ``count`` observation dimensions with the largest median input offset (mean over seeds)."""
+    """Per method, the ``count`` observation dimensions with the largest median input offset (mean over seeds),
+    in the policies' input units and, times the record's ``input_scale``, in the observation's own units."""
+    scale = torch.tensor(record["input_scale"])
     lines = []
     for method in METHODS:
         offsets = [p["methods"][method]["input_offset_p50"] for p in record["per_seed"].values()
@@ -74,8 +76,8 @@ def largest_input_offsets(record: dict, count: int = 3) -> list[str]:
         if offsets:
             mean = torch.tensor(offsets).mean(0)
             top = mean.argsort(descending=True)[:count].tolist()
-            lines.append(f"{method}: largest median input offsets (dimension: offset) "
-                         + ", ".join(f"{d}: {mean[d]:.3g}" for d in top))
+            lines.append(f"{method}: largest median input offsets (dimension: offset, in observation units) "
+                         + ", ".join(f"{d}: {mean[d]:.3g}, {mean[d] * scale[d]:.3g}" for d in top))
     return lines
 
 
@@ -145,7 +147,7 @@ def main() -> None:
             figures["methods"][method]["validation_return_mean"] = value
         per_seed[str(seed)] = figures
     record = {**run_identity(cfg, task, demos), "episodes": args.episodes, "states": args.states,
-              "seeds": seeds, "per_seed": per_seed}
+              "input_scale": scale.tolist(), "seeds": seeds, "per_seed": per_seed}
     if args.out:
         try:
             record = merge_seed_record(args.out, record, same=("task", "run_key", "episodes", "states"))
