@@ -1,6 +1,7 @@
 """How far do a run's corrective labels reach, against the states its policies drift to?
 
-``python scripts/label_reach.py RUN_DIR --out results/label_reach/<task>.json``
+``python scripts/label_reach.py RUN_DIR --out results/label_reach/<task>.json``; ``--show FILE...`` prints the
+tables of records written earlier.
 
 Labels can only correct drift of the size they cover. Per seed of a finished run directory this regenerates
 the labels from the saved dynamics model (checked against the recorded ones), rolls every saved policy out on
@@ -28,7 +29,7 @@ import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm import tqdm
 
-from ccil_rl.artifacts import merge_seed_record
+from ccil_rl.artifacts import merge_seed_record, read_json
 from ccil_rl.config import METHODS
 from ccil_rl.evaluation import alive_steps, episode_returns, perturbed_env
 from ccil_rl.labels.neighbours import nearest_rows
@@ -81,6 +82,14 @@ def largest_input_offsets(record: dict, count: int = 3) -> list[str]:
     return lines
 
 
+def print_record(record: dict) -> None:
+    """The record's reach table and, where it holds them, its largest input offsets."""
+    print(f"{record['task']}: seeds {record['seeds']}")
+    print("\n".join([*LABEL_REACH_HEADER, *label_reach_rows(record)]))
+    if "input_scale" in record:
+        print("\n".join(largest_input_offsets(record)))
+
+
 @torch.no_grad()
 def visited_states(policy, env, steps: int, count: int, generator: torch.Generator) -> tuple[torch.Tensor, float]:
     """Up to ``count`` finite states ``policy`` visits in ``env`` before each episode ends, and its mean return."""
@@ -95,7 +104,9 @@ def visited_states(policy, env, steps: int, count: int, generator: torch.Generat
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("run_dir", type=Path, nargs="?", help="a finished run directory to measure")
+    parser.add_argument("--show", type=Path, nargs="+", default=None, metavar="FILE",
+                        help="print the tables of earlier records instead of measuring")
     parser.add_argument("--out", type=Path, default=None,
                         help="JSON file for the per-seed figures; an existing one keeps its other seeds")
     parser.add_argument("--episodes", type=int, default=10, help="validation episodes per policy and seed")
@@ -103,6 +114,15 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=None,
                         help="seeds to measure (default: every seed with a saved dynamics model)")
     args = parser.parse_args()
+    if (args.run_dir is None) == (args.show is None):
+        sys.exit("error: give either RUN_DIR or --show FILE...")
+    if args.show:
+        for path in args.show:
+            record = read_json(path)
+            if record is None:
+                sys.exit(f"error: {path} is missing or not JSON")
+            print_record(record)
+        return
     try:
         cfg, task, demos = load_run_directory(args.run_dir)
     except FileNotFoundError as err:
@@ -153,9 +173,7 @@ def main() -> None:
             record = merge_seed_record(args.out, record, same=("task", "run_key", "episodes", "states"))
         except ValueError as err:
             sys.exit(f"error: {err}")
-    print(f"{task.name}: seeds {record['seeds']}")
-    print("\n".join([*LABEL_REACH_HEADER, *label_reach_rows(record)]))
-    print("\n".join(largest_input_offsets(record)))
+    print_record(record)
     if args.out:
         print(f"-> {args.out}")
 

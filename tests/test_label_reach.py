@@ -53,10 +53,19 @@ def test_a_run_directory_gives_figures_for_every_policy_and_seed(tmp_path, pendu
     again = subprocess.run(command, capture_output=True, text=True, cwd=REPO_ROOT)
     assert again.returncode == 0, again.stderr[-3000:]
     assert json.loads(out.read_text())["per_seed"]["0"] == figures  # reproducible
+    shown = subprocess.run([sys.executable, str(SCRIPT), "--show", str(out)], capture_output=True, text=True, cwd=REPO_ROOT)
+    assert shown.returncode == 0 and shown.stdout == proc.stdout.rsplit("-> ", 1)[0]  # the same tables, from the file
     missing = subprocess.run([*command, "--seeds", "0", "5"], capture_output=True, text=True, cwd=REPO_ROOT)
     assert missing.returncode != 0
     assert missing.stderr.strip() == (f"error: no saved dynamics model (seed<N>_dynamics.pt) in {pendulum_smoke_run} "
                                       "for seeds [5]")
+
+
+def test_show_needs_a_record_and_excludes_a_run_directory(tmp_path):
+    both = subprocess.run([sys.executable, str(SCRIPT), str(tmp_path), "--show", "x.json"], capture_output=True, text=True)
+    assert both.returncode != 0 and both.stderr.strip() == "error: give either RUN_DIR or --show FILE..."
+    absent = subprocess.run([sys.executable, str(SCRIPT), "--show", str(tmp_path / "x.json")], capture_output=True, text=True)
+    assert absent.returncode != 0 and absent.stderr.strip() == f"error: {tmp_path / 'x.json'} is missing or not JSON"
 
 
 def test_a_directory_that_is_not_a_run_is_refused_in_one_line(tmp_path):
