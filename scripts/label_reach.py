@@ -82,12 +82,12 @@ def largest_input_offsets(record: dict, count: int = 3) -> list[str]:
     return lines
 
 
-def print_record(record: dict) -> None:
-    """The record's reach table and, where it holds them, its largest input offsets."""
+def print_record(record: dict, top: int = 3) -> None:
+    """The record's reach table and, where it holds them, its ``top`` largest input offsets per method."""
     print(f"{record['task']}: seeds {record['seeds']}")
     print("\n".join([*LABEL_REACH_HEADER, *label_reach_rows(record)]))
     if "input_scale" in record:
-        print("\n".join(largest_input_offsets(record)))
+        print("\n".join(largest_input_offsets(record, top)))
 
 
 @torch.no_grad()
@@ -111,6 +111,7 @@ def main() -> None:
                         help="JSON file for the per-seed figures; an existing one keeps its other seeds")
     parser.add_argument("--episodes", type=int, default=10, help="validation episodes per policy and seed")
     parser.add_argument("--states", type=int, default=5000, help="visited states measured per policy and seed")
+    parser.add_argument("--top", type=int, default=3, help="observation dimensions listed per method, largest offset first")
     parser.add_argument("--seeds", type=int, nargs="+", default=None,
                         help="seeds to measure (default: every seed with a saved dynamics model)")
     args = parser.parse_args()
@@ -121,7 +122,7 @@ def main() -> None:
             record = read_json(path)
             if record is None:
                 sys.exit(f"error: {path} is missing or not JSON")
-            print_record(record)
+            print_record(record, args.top)
         return
     try:
         cfg, task, demos = load_run_directory(args.run_dir)
@@ -173,7 +174,7 @@ def main() -> None:
             record = merge_seed_record(args.out, record, same=("task", "run_key", "episodes", "states"))
         except ValueError as err:
             sys.exit(f"error: {err}")
-    print_record(record)
+    print_record(record, args.top)
     if args.out:
         print(f"-> {args.out}")
 

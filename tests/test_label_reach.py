@@ -55,6 +55,8 @@ def test_a_run_directory_gives_figures_for_every_policy_and_seed(tmp_path, pendu
     assert json.loads(out.read_text())["per_seed"]["0"] == figures  # reproducible
     shown = subprocess.run([sys.executable, str(SCRIPT), "--show", str(out)], capture_output=True, text=True, cwd=REPO_ROOT)
     assert shown.returncode == 0 and shown.stdout == proc.stdout.rsplit("-> ", 1)[0]  # the same tables, from the file
+    every = subprocess.run([sys.executable, str(SCRIPT), "--show", str(out), "--top", "3"], capture_output=True, text=True)
+    assert every.stdout.count(", ") > shown.stdout.count(", ") - 1 and "ccil:" in every.stdout
     missing = subprocess.run([*command, "--seeds", "0", "5"], capture_output=True, text=True, cwd=REPO_ROOT)
     assert missing.returncode != 0
     assert missing.stderr.strip() == (f"error: no saved dynamics model (seed<N>_dynamics.pt) in {pendulum_smoke_run} "
