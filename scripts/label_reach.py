@@ -53,6 +53,7 @@ def reach(visited: dict[str, torch.Tensor], expert: torch.Tensor, labels: torch.
     figures: dict = {"labels": int(labels.shape[0]), "label_reach_p50": label_reach[0],
                      "label_reach_p90": label_reach[1], "methods": {}}
     centre = expert.mean(0)
+    figures["expert_mean"] = centre.tolist()
     for method, states in visited.items():
         to_expert = nearest_rows(states, expert, chunk=CHUNK)[0]
         to_label = nearest_rows(states, labels, chunk=CHUNK)[0]
@@ -62,23 +63,29 @@ def reach(visited: dict[str, torch.Tensor], expert: torch.Tensor, labels: torch.
             "beyond_reach_fraction": float((to_expert > label_reach[1]).float().mean()),
             "nearer_label_fraction": float((to_label < to_expert).float().mean()),
             "input_offset_p50": (states - centre).abs().median(0).values.tolist(),
+            "input_median": states.median(0).values.tolist(),
         }
     return figures
 
 
 def largest_input_offsets(record: dict, count: int = 3) -> list[str]:
-    """Per method, the ``count`` observation dimensions with the largest median input offset (mean over seeds),
-    in the policies' input units and, times the record's ``input_scale``, in the observation's own units."""
+    """Per method, the ``count`` observation dimensions with the largest median input offset (mean over seeds):
+    the offset in the policies' input units, then, in the observation's own units (times the record's
+    ``input_scale``), the offset, the visited states' median and the expert data's mean."""
     scale = torch.tensor(record["input_scale"])
+    seeds = [p for p in record["per_seed"].values() if "expert_mean" in p]
+    expert = torch.tensor([p["expert_mean"] for p in seeds]).mean(0) * scale if seeds else None
     lines = []
     for method in METHODS:
-        offsets = [p["methods"][method]["input_offset_p50"] for p in record["per_seed"].values()
-                   if "input_offset_p50" in p["methods"].get(method, {})]
-        if offsets:
-            mean = torch.tensor(offsets).mean(0)
-            top = mean.argsort(descending=True)[:count].tolist()
-            lines.append(f"{method}: largest median input offsets (dimension: offset, in observation units) "
-                         + ", ".join(f"{d}: {mean[d]:.3g}, {mean[d] * scale[d]:.3g}" for d in top))
+        rows = [p["methods"][method] for p in seeds if method in p["methods"]]
+        if rows:
+            offset = torch.tensor([r["input_offset_p50"] for r in rows]).mean(0)
+            median = torch.tensor([r["input_median"] for r in rows]).mean(0) * scale
+            top = offset.argsort(descending=True)[:count].tolist()
+            lines.append(f"{method}: largest median input offsets (dimension: offset; in observation units offset, "
+                         "visited median, expert mean) " + ", ".join(
+                             f"{d}: {offset[d]:.3g}; {offset[d] * scale[d]:.3g}, {median[d]:.3g}, {expert[d]:.3g}"
+                             for d in top))
     return lines
 
 

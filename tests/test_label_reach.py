@@ -29,8 +29,10 @@ def test_hand_placed_states_give_their_reach_drift_and_coverage():
     assert bc["beyond_reach_fraction"] == pytest.approx(1 / 3) and bc["nearer_label_fraction"] == pytest.approx(2 / 3)
     # offsets from the expert mean (5, 0): |5|, |−3.5|, |−5| and 0, 0, |−5| -> medians 5 and 0
     assert bc["input_offset_p50"] == pytest.approx([5.0, 0.0])
+    assert bc["input_median"] == pytest.approx([1.5, 0.0]) and figures["expert_mean"] == pytest.approx([5.0, 0.0])
     assert script.largest_input_offsets({"input_scale": [0.5, 1.0], "per_seed": {"0": figures}}, count=1) == [
-        "bc: largest median input offsets (dimension: offset, in observation units) 0: 5, 2.5"]
+        "bc: largest median input offsets (dimension: offset; in observation units offset, visited median, expert mean) "
+        "0: 5; 2.5, 0.75, 2.5"]
 
 
 def test_a_run_directory_gives_figures_for_every_policy_and_seed(tmp_path, pendulum_smoke_run):
