@@ -33,9 +33,8 @@ from ccil_rl.artifacts import merge_seed_record, read_json
 from ccil_rl.config import METHODS
 from ccil_rl.evaluation import alive_steps, episode_returns, perturbed_env
 from ccil_rl.labels.neighbours import nearest_rows
-from ccil_rl.modules.normalization import Normalizer
-from ccil_rl.pipeline import (episode_steps, load_run_directory, load_saved_policy, regenerate_saved_labels,
-                              run_identity, saved_seeds)
+from ccil_rl.pipeline import (episode_steps, load_run_directory, load_saved_policy, make_policy,
+                              regenerate_saved_labels, run_identity, saved_seeds)
 from ccil_rl.report import LABEL_REACH_HEADER, label_reach_rows
 
 QUANTILES = torch.tensor([0.5, 0.9])
@@ -144,7 +143,7 @@ def main() -> None:
         sys.exit(f"error: no saved dynamics model (seed<N>_dynamics.pt) in {args.run_dir} for seeds "
                  f"{sorted(set(seeds) - set(saved)) or 'any'}")
     observations = demos["observation"]
-    scale = Normalizer(task.obs_dim, std_eps=cfg.policy.obs_std_eps).fit(observations).scale  # the policies' input units
+    scale = make_policy(cfg, task, observations).module.obs_norm.scale  # the policies' own input units
     steps = episode_steps(cfg, task)
     per_seed = {}
     for seed in tqdm(seeds, desc=f"label reach of {task.name}"):
