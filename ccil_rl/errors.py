@@ -15,3 +15,7 @@ class DataError(CCILError):
 
 class TrainingError(CCILError):
     """A training stage that cannot go on (e.g. a non-finite loss)."""
+
+
+class SavedRunError(CCILError):
+    """A finished run directory that lacks, or contradicts, what a measurement on its saved files needs."""

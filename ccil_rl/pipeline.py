@@ -16,7 +16,6 @@ import importlib.util
 import json
 import math
 import platform
-import re
 import shutil
 import sys
 import tempfile
@@ -35,7 +34,7 @@ from torchrl.objectives import BCLoss
 from torchrl.record.loggers import Logger, get_logger
 
 from ccil_rl.artifacts import file_lock, load_tensors, read_json, save_tensors, write_json
-from ccil_rl.config import METHODS, Config, validate_config
+from ccil_rl.config import METHODS, validate_config
 from ccil_rl.errors import ConfigError
 from ccil_rl.data.buffers import DYNAMICS_KEYS, make_buffer, make_mixed_buffer
 from ccil_rl.data.demos import (
@@ -261,59 +260,6 @@ def generate_labels(
     return labels, stats
 
 
-def load_run_directory(run_dir: Path) -> tuple[DictConfig, TaskSpec, TensorDictBase]:
-    """The config (over the schema's defaults), task and demonstrations of a finished run directory."""
-    config_file = Path(run_dir) / ".hydra" / "config.yaml"
-    if not config_file.exists():
-        raise FileNotFoundError(f"{config_file} not found: RUN_DIR must be a ccil_rl run directory")
-    cfg = OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.load(config_file))
-    return cfg, get_task(cfg.task.name), load_demonstrations(Path(run_dir) / "demos.npz")
-
-
-def run_identity(cfg: DictConfig, task: TaskSpec, demos: TensorDictBase) -> dict:
-    """The head of a measurement made on a run directory: task, data source and :func:`run_key`, which a
-    record merged with another one (:func:`~ccil_rl.artifacts.merge_seed_record`) must share."""
-    return {"task": task.name, "data": cfg.data.source, "run_key": run_key(cfg, demos)}
-
-
-def saved_seeds(run_dir: Path, artefact: str) -> list[int]:
-    """The seeds whose ``seed<N>_<artefact>.pt`` (a method's policy, or ``dynamics``) a run directory holds."""
-    pattern = re.compile(rf"seed(\d+)_{re.escape(artefact)}\.pt")
-    return sorted(int(m.group(1)) for p in Path(run_dir).glob(f"seed*_{artefact}.pt") if (m := pattern.fullmatch(p.name)))
-
-
-def load_saved_dynamics(path: Path, cfg: DictConfig, task: TaskSpec) -> ResidualDynamics:
-    """A dynamics model a run saved (``seed<N>_dynamics.pt``), rebuilt from the run's config, frozen."""
-    model = ResidualDynamics(task.obs_dim, task.action_dim, tuple(cfg.dynamics.hidden), cfg.dynamics.activation)
-    model.load_state_dict(torch.load(path, weights_only=True))
-    return model.requires_grad_(False)
-
-
-def check_regenerated_labels(recorded: dict, regenerated: dict) -> None:
-    """Raise ``ValueError`` unless labels regenerated from a saved model are the ones a run recorded: same
-    counts and mean distance (a changed labeler or model would otherwise be measured silently)."""
-    for key in ("generated", "accepted"):
-        if recorded[key] != regenerated[key]:
-            raise ValueError(f"{key} labels {regenerated[key]} differ from the recorded {recorded[key]}")
-    if not math.isclose(recorded["distance_mean"], regenerated["distance_mean"], rel_tol=1e-4):
-        raise ValueError(f"mean label distance {regenerated['distance_mean']} differs from the recorded "
-                         f"{recorded['distance_mean']}")
-
-
-def regenerate_saved_labels(run_dir: Path, cfg: DictConfig, task: TaskSpec, demos: TensorDictBase,
-                            seed: int) -> TensorDictBase:
-    """A finished seed's labels, regenerated from its saved dynamics model and checked against the ones its seed
-    file recorded (:func:`check_regenerated_labels`). Raises ``FileNotFoundError`` without the seed file and
-    ``ValueError`` when the labels differ."""
-    seed_file = Path(run_dir) / "seeds" / f"seed{seed}.json"
-    if not seed_file.exists():
-        raise FileNotFoundError(f"{seed_file} not found: the seed's recorded labels are needed to check the regenerated ones")
-    model = load_saved_dynamics(Path(run_dir) / f"seed{seed}_dynamics.pt", cfg, task)
-    labels, stats = generate_labels(demos, cfg.labels, task, model=model, seed=seed)
-    check_regenerated_labels(json.loads(seed_file.read_text())["labels"], stats)
-    return labels
-
-
 # ------------------------------------------------------------------------------------------- policies
 def make_policy(cfg: DictConfig, task: TaskSpec, observations: torch.Tensor) -> Actor:
     """The BC policy ``cfg.policy`` describes for ``task``, its input standardisation fitted on ``observations``."""
@@ -321,13 +267,6 @@ def make_policy(cfg: DictConfig, task: TaskSpec, observations: torch.Tensor) -> 
     return make_bc_policy(task.obs_dim, task.action_dim, task.action_low, task.action_high, hidden=tuple(pcfg.hidden),
                           activation=pcfg.activation, tanh_output=pcfg.tanh_output, obs_std_eps=pcfg.obs_std_eps,
                           observations=observations)
-
-
-def load_saved_policy(path: Path, cfg: DictConfig, task: TaskSpec, observations: torch.Tensor) -> Actor:
-    """A policy a run saved (``seed<N>_<method>.pt``), rebuilt from the run's config, in eval mode."""
-    policy = make_policy(cfg, task, observations)
-    policy.load_state_dict(torch.load(path, weights_only=True))
-    return policy.eval()
 
 
 def train_policy(

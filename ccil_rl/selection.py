@@ -15,7 +15,6 @@ from __future__ import annotations
 import itertools
 from typing import Callable
 
-import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 

@@ -29,9 +29,10 @@ from tensordict import TensorDictBase
 from tqdm import tqdm
 
 from ccil_rl.artifacts import merge_seed_record
+from ccil_rl.errors import SavedRunError
 from ccil_rl.labels.neighbours import nearest_rows
-from ccil_rl.pipeline import load_run_directory, regenerate_saved_labels, run_identity, saved_seeds
 from ccil_rl.report import LABEL_GEOMETRY_HEADER, label_geometry_rows
+from ccil_rl.saved_runs import load_run_directory, regenerate_saved_labels, run_identity, saved_seeds
 
 QUANTILES = torch.tensor([0.5, 0.9])
 
@@ -65,6 +66,19 @@ def geometry(labels: TensorDictBase, demos: TensorDictBase, count: int, generato
     }
 
 
+def measure(run_dir: Path, labels_per_seed: int) -> dict:
+    """The geometry record of every seed of ``run_dir`` with a saved dynamics model."""
+    cfg, task, demos = load_run_directory(run_dir, learned_dynamics=True)
+    torch.set_num_threads(cfg.threads or torch.get_num_threads())
+    seeds = saved_seeds(run_dir, "dynamics")
+    per_seed = {}
+    for seed in tqdm(seeds, desc=f"label geometry of {task.name}"):
+        labels = regenerate_saved_labels(run_dir, cfg, task, demos, seed)
+        per_seed[str(seed)] = geometry(labels, demos, labels_per_seed, torch.Generator().manual_seed(seed))
+    return {**run_identity(cfg, task, demos), "label_mode": cfg.labels.mode,
+            "labels_per_seed": labels_per_seed, "seeds": seeds, "per_seed": per_seed}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir", type=Path)
@@ -73,33 +87,15 @@ def main() -> None:
     parser.add_argument("--labels", type=int, default=5000, help="accepted labels measured per seed")
     args = parser.parse_args()
     try:
-        cfg, task, demos = load_run_directory(args.run_dir)
-    except FileNotFoundError as err:
+        record = measure(args.run_dir, args.labels)
+    except SavedRunError as err:
         sys.exit(f"error: {err}")
-    if cfg.labels.dynamics != "learned":
-        sys.exit(f"error: the run's labels use labels.dynamics={cfg.labels.dynamics}, not a saved model")
-    torch.set_num_threads(cfg.threads or torch.get_num_threads())
-    seeds = saved_seeds(args.run_dir, "dynamics")
-    if not seeds:
-        sys.exit(f"error: no saved dynamics models (seed<N>_dynamics.pt) in {args.run_dir}")
-    per_seed = {}
-    for seed in tqdm(seeds, desc=f"label geometry of {task.name}"):
-        try:
-            labels = regenerate_saved_labels(args.run_dir, cfg, task, demos, seed)
-        except FileNotFoundError as err:
-            sys.exit(f"error: {err}")
-        except ValueError as err:
-            sys.exit(f"error: seed {seed}: {err}")
-        per_seed[str(seed)] = geometry(labels, demos, args.labels, torch.Generator().manual_seed(seed))
-    record = {**run_identity(cfg, task, demos),
-              "label_mode": cfg.labels.mode,
-              "labels_per_seed": args.labels, "seeds": seeds, "per_seed": per_seed}
     if args.out:
         try:
             record = merge_seed_record(args.out, record, same=("task", "run_key", "labels_per_seed"))
         except ValueError as err:
             sys.exit(f"error: {err}")
-    print(f"{task.name}: seeds {record['seeds']}")
+    print(f"{record['task']}: seeds {record['seeds']}")
     print("\n".join([*LABEL_GEOMETRY_HEADER, *label_geometry_rows(record)]))
     if args.out:
         print(f"-> {args.out}")

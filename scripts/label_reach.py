@@ -33,9 +33,11 @@ from ccil_rl.artifacts import merge_seed_record, read_json
 from ccil_rl.config import METHODS
 from ccil_rl.evaluation import alive_steps, episode_returns, perturbed_env
 from ccil_rl.labels.neighbours import nearest_rows
-from ccil_rl.pipeline import (episode_steps, load_run_directory, load_saved_policy, make_policy,
-                              regenerate_saved_labels, run_identity, saved_seeds)
+from ccil_rl.errors import SavedRunError
+from ccil_rl.pipeline import episode_steps, make_policy
 from ccil_rl.report import LABEL_REACH_HEADER, label_reach_rows
+from ccil_rl.saved_runs import (load_run_directory, load_saved_policy, regenerate_saved_labels, run_identity,
+                                saved_seeds)
 
 QUANTILES = torch.tensor([0.5, 0.9])
 CHUNK = 256  # visited states per exact distance block (a block against 240,000 labels is 250 MB)
@@ -108,6 +110,41 @@ def visited_states(policy, env, steps: int, count: int, generator: torch.Generat
     return states, float(episode_returns(rollout).mean())
 
 
+def measure(args: argparse.Namespace) -> dict:
+    """The reach record of ``args.run_dir`` for ``args.seeds`` (default: every seed with a saved dynamics model)."""
+    cfg, task, demos = load_run_directory(args.run_dir, learned_dynamics=True)
+    torch.set_num_threads(cfg.threads or torch.get_num_threads())
+    seeds = saved_seeds(args.run_dir, "dynamics", args.seeds)
+    observations = demos["observation"]
+    scale = make_policy(cfg, task, observations).module.obs_norm.scale  # the policies' own input units
+    steps = episode_steps(cfg, task)
+    per_seed = {}
+    for seed in tqdm(seeds, desc=f"label reach of {task.name}"):
+        labels = regenerate_saved_labels(args.run_dir, cfg, task, demos, seed)
+        accepted = labels[labels["accepted"]]
+        if accepted.shape[0] == 0:
+            raise SavedRunError(f"seed {seed} accepted no labels: there is no reach to measure")
+        generator = torch.Generator().manual_seed(seed)
+        visited, returns = {}, {}
+        for method in METHODS:
+            path = args.run_dir / f"seed{seed}_{method}.pt"
+            if not path.exists():
+                continue
+            env = perturbed_env(task.make_env, args.episodes, 2 * cfg.eval.seed_offset + seed,
+                                observation_noise=cfg.eval.observation_noise, action_noise=cfg.eval.action_noise)
+            states, returns[method] = visited_states(load_saved_policy(path, cfg, task, observations), env, steps,
+                                                     args.states, generator)
+            env.close()
+            visited[method] = states / scale
+        figures = reach(visited, observations / scale, accepted["observation"] / scale,
+                        observations[accepted["source_index"]] / scale)
+        for method, value in returns.items():
+            figures["methods"][method]["validation_return_mean"] = value
+        per_seed[str(seed)] = figures
+    return {**run_identity(cfg, task, demos), "episodes": args.episodes, "states": args.states,
+            "input_scale": scale.tolist(), "seeds": seeds, "per_seed": per_seed}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir", type=Path, nargs="?", help="a finished run directory to measure")
@@ -131,50 +168,9 @@ def main() -> None:
             print_record(record, args.top)
         return
     try:
-        cfg, task, demos = load_run_directory(args.run_dir)
-    except FileNotFoundError as err:
+        record = measure(args)
+    except SavedRunError as err:
         sys.exit(f"error: {err}")
-    if cfg.labels.dynamics != "learned":
-        sys.exit(f"error: the run's labels use labels.dynamics={cfg.labels.dynamics}, not a saved model")
-    torch.set_num_threads(cfg.threads or torch.get_num_threads())
-    saved = saved_seeds(args.run_dir, "dynamics")
-    seeds = sorted(args.seeds) if args.seeds else saved
-    if not seeds or not set(seeds) <= set(saved):
-        sys.exit(f"error: no saved dynamics model (seed<N>_dynamics.pt) in {args.run_dir} for seeds "
-                 f"{sorted(set(seeds) - set(saved)) or 'any'}")
-    observations = demos["observation"]
-    scale = make_policy(cfg, task, observations).module.obs_norm.scale  # the policies' own input units
-    steps = episode_steps(cfg, task)
-    per_seed = {}
-    for seed in tqdm(seeds, desc=f"label reach of {task.name}"):
-        try:
-            labels = regenerate_saved_labels(args.run_dir, cfg, task, demos, seed)
-        except FileNotFoundError as err:
-            sys.exit(f"error: {err}")
-        except ValueError as err:
-            sys.exit(f"error: seed {seed}: {err}")
-        accepted = labels[labels["accepted"]]
-        if accepted.shape[0] == 0:
-            sys.exit(f"error: seed {seed} accepted no labels: there is no reach to measure")
-        generator = torch.Generator().manual_seed(seed)
-        visited, returns = {}, {}
-        for method in METHODS:
-            path = args.run_dir / f"seed{seed}_{method}.pt"
-            if not path.exists():
-                continue
-            env = perturbed_env(task.make_env, args.episodes, 2 * cfg.eval.seed_offset + seed,
-                                observation_noise=cfg.eval.observation_noise, action_noise=cfg.eval.action_noise)
-            states, returns[method] = visited_states(load_saved_policy(path, cfg, task, observations), env, steps,
-                                                     args.states, generator)
-            env.close()
-            visited[method] = states / scale
-        figures = reach(visited, observations / scale, accepted["observation"] / scale,
-                        observations[accepted["source_index"]] / scale)
-        for method, value in returns.items():
-            figures["methods"][method]["validation_return_mean"] = value
-        per_seed[str(seed)] = figures
-    record = {**run_identity(cfg, task, demos), "episodes": args.episodes, "states": args.states,
-              "input_scale": scale.tolist(), "seeds": seeds, "per_seed": per_seed}
     if args.out:
         try:
             record = merge_seed_record(args.out, record, same=("task", "run_key", "episodes", "states"))

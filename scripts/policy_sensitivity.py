@@ -26,8 +26,9 @@ from torch.func import jacrev, vmap
 
 from ccil_rl.artifacts import merge_seed_record
 from ccil_rl.config import METHODS
-from ccil_rl.pipeline import load_run_directory, load_saved_policy, run_identity, saved_seeds
+from ccil_rl.errors import SavedRunError
 from ccil_rl.report import SENSITIVITY_HEADER, sensitivity_rows
+from ccil_rl.saved_runs import load_run_directory, load_saved_policy, run_identity, saved_seeds
 from ccil_rl.transforms import perturb_observation
 
 
@@ -50,6 +51,23 @@ def sensitivity(net: torch.nn.Module, states: torch.Tensor, levels: list[float],
     return figures
 
 
+def measure(run_dir: Path, count: int) -> dict:
+    """The sensitivity record of every seed of ``run_dir`` with saved policies, on ``count`` expert states."""
+    cfg, task, demos = load_run_directory(run_dir)
+    levels = [float(x) for x in cfg.robustness.levels if x > 0]
+    observations = demos["observation"]
+    states = observations[torch.randperm(observations.shape[0], generator=torch.Generator().manual_seed(0))[:count]]
+    seeds = saved_seeds(run_dir, "ccil")
+    per_seed = {}
+    for seed in seeds:
+        per_seed[str(seed)] = {m: sensitivity(policy_net(run_dir / f"seed{seed}_{m}.pt", cfg, task, observations),
+                                              states, levels, task.action_low, task.action_high,
+                                              torch.Generator().manual_seed(seed))
+                               for m in METHODS if (run_dir / f"seed{seed}_{m}.pt").exists()}
+    return {**run_identity(cfg, task, demos), "states": int(states.shape[0]),
+            "observation_levels": levels, "seeds": seeds, "per_seed": per_seed}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir", type=Path)
@@ -58,30 +76,15 @@ def main() -> None:
     parser.add_argument("--states", type=int, default=5000, help="expert states sampled (fixed seed 0)")
     args = parser.parse_args()
     try:
-        cfg, task, demos = load_run_directory(args.run_dir)
-    except FileNotFoundError as err:
+        record = measure(args.run_dir, args.states)
+    except SavedRunError as err:
         sys.exit(f"error: {err}")
-    levels = [float(x) for x in cfg.robustness.levels if x > 0]
-    observations = demos["observation"]
-    states = observations[torch.randperm(observations.shape[0], generator=torch.Generator().manual_seed(0))[:args.states]]
-    seeds = saved_seeds(args.run_dir, "ccil")
-    if not seeds:
-        sys.exit(f"error: no saved policies (seed<N>_ccil.pt) in {args.run_dir}")
-    per_seed = {}
-    for seed in seeds:
-        per_seed[seed] = {m: sensitivity(policy_net(args.run_dir / f"seed{seed}_{m}.pt", cfg, task, observations),
-                                         states, levels, task.action_low, task.action_high,
-                                         torch.Generator().manual_seed(seed))
-                          for m in METHODS if (args.run_dir / f"seed{seed}_{m}.pt").exists()}
-    record = {**run_identity(cfg, task, demos),
-              "states": int(states.shape[0]),
-              "observation_levels": levels, "seeds": seeds, "per_seed": {str(s): v for s, v in per_seed.items()}}
     if args.out:
         try:
             record = merge_seed_record(args.out, record, same=("task", "run_key", "states", "observation_levels"))
         except ValueError as err:
             sys.exit(f"error: {err}")
-    print(f"{task.name}: seeds {record['seeds']}, {states.shape[0]} expert states")
+    print(f"{record['task']}: seeds {record['seeds']}, {record['states']} expert states")
     print("\n".join([*SENSITIVITY_HEADER, *sensitivity_rows(record)]))
     if args.out:
         print(f"-> {args.out}")

@@ -25,8 +25,9 @@ from tqdm import tqdm
 from ccil_rl.artifacts import write_json
 from ccil_rl.config import Config
 from ccil_rl.data.demos import load_demonstrations
-from ccil_rl.pipeline import (aggregate_robustness, certificate_fraction, certify_labels, check_regenerated_labels,
-                              generate_labels, load_saved_dynamics, load_saved_policy, measure_robustness)
+from ccil_rl.errors import SavedRunError
+from ccil_rl.pipeline import aggregate_robustness, certificate_fraction, certify_labels, generate_labels, measure_robustness
+from ccil_rl.saved_runs import check_regenerated_labels, load_saved_dynamics, load_saved_policy
 from ccil_rl.tasks import get_task
 from ccil_rl.training import flush_denormals
 
@@ -59,9 +60,9 @@ def main() -> None:
             model = load_saved_dynamics(dynamics_file, cfg, task)
             labels, stats = generate_labels(demos, cfg.labels, task, model=model, seed=seed)
             try:
-                check_regenerated_labels(results["labels"]["per_seed"][results["seeds"].index(seed)], stats)
-            except ValueError as err:
-                sys.exit(f"error: seed {seed}: {err}")
+                check_regenerated_labels(results["labels"]["per_seed"][results["seeds"].index(seed)], stats, seed)
+            except SavedRunError as err:
+                sys.exit(f"error: {err}")
         if args.only_certificates:
             certificate = certify_labels(cfg, task, labels, model, demos)
         else:

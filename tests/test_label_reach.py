@@ -61,8 +61,7 @@ def test_a_run_directory_gives_figures_for_every_policy_and_seed(tmp_path, pendu
     assert every.stdout.count(", ") > shown.stdout.count(", ") - 1 and "ccil:" in every.stdout
     missing = subprocess.run([*command, "--seeds", "0", "5"], capture_output=True, text=True, cwd=REPO_ROOT)
     assert missing.returncode != 0
-    assert missing.stderr.strip() == (f"error: no saved dynamics model (seed<N>_dynamics.pt) in {pendulum_smoke_run} "
-                                      "for seeds [5]")
+    assert missing.stderr.strip() == f"error: no saved seed<N>_dynamics.pt in {pendulum_smoke_run} for seeds [5]"
 
 
 def test_show_needs_a_record_and_excludes_a_run_directory(tmp_path):

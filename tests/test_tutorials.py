@@ -1,7 +1,6 @@
 """Every tutorial notebook executes in fast mode, and its paired percent script is in sync."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import jupytext

@@ -25,7 +25,6 @@ from typing import Callable
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
-from torch import nn
 
 from ccil_rl.labels.solvers import ResidualFn, solve_fixed_point, solve_newton
 from ccil_rl.modules.dynamics import ResidualDynamics
