@@ -34,11 +34,10 @@ from tensordict import TensorDictBase  # noqa: E402
 from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from ccil_rl.artifacts import merge_seed_record, read_json  # noqa: E402
 from ccil_rl.config import METHODS  # noqa: E402
-from ccil_rl.errors import SavedRunError  # noqa: E402
 from ccil_rl.evaluation import alive_steps, perturbed_env  # noqa: E402
 from ccil_rl.labels.neighbours import nearest_rows  # noqa: E402
+from ccil_rl.measure_cli import measurement_parser, run_measurement  # noqa: E402
 from ccil_rl.pipeline import make_policy  # noqa: E402
 from ccil_rl.report import NAMES, save_figure  # noqa: E402
 from ccil_rl.saved_runs import load_run_directory, load_saved_policy, run_identity, saved_seeds  # noqa: E402
@@ -162,12 +161,7 @@ def plot_onset(record: dict, path: Path) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("run_dir", type=Path, nargs="?", help="a finished run directory to measure")
-    parser.add_argument("--show", type=Path, nargs="+", default=None, metavar="FILE",
-                        help="print the tables of earlier records instead of measuring")
-    parser.add_argument("--out", type=Path, default=None,
-                        help="JSON file for the per-seed figures; an existing one keeps its other seeds")
+    parser = measurement_parser(__doc__.splitlines()[0])
     parser.add_argument("--plot", type=Path, default=None, help="PNG of the curves (means over the record's seeds)")
     parser.add_argument("--episodes", type=int, default=10, help="validation episodes per policy and seed")
     parser.add_argument("--steps", type=int, default=120, help="steps from the start of each episode")
@@ -176,32 +170,14 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=None,
                         help="seeds to measure (default: every seed with a saved CCIL policy)")
     args = parser.parse_args()
-    if (args.run_dir is None) == (args.show is None):
-        sys.exit("error: give either RUN_DIR or --show FILE...")
     if min(args.episodes, args.steps, args.window) < 1:
         sys.exit("error: --episodes, --steps and --window must be at least 1")
-    if args.show:
-        for path in args.show:
-            record = read_json(path)
-            if record is None:
-                sys.exit(f"error: {path} is missing or not JSON")
-            print("\n".join(onset_table(record)))
-        return
-    try:
-        record = measure(args)
-    except SavedRunError as err:
-        sys.exit(f"error: {err}")
-    if args.out:
-        try:
-            record = merge_seed_record(args.out, record, same=("task", "run_key", "episodes", "steps", "window",
-                                                                     "perturbation"))
-        except ValueError as err:
-            sys.exit(f"error: {err}")
-    print("\n".join(onset_table(record)))
-    if args.plot:
+    record = run_measurement(args, measure, lambda r: print("\n".join(onset_table(r))),
+                             same=("task", "run_key", "episodes", "steps", "window", "perturbation"))
+    if record is not None and args.plot:
         plot_onset(record, args.plot)
         print(f"-> {args.plot}")
-    if args.out:
+    if record is not None and args.out:
         print(f"-> {args.out}")
 
 

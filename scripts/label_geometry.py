@@ -20,17 +20,14 @@ merged into an existing file of the same run key; ``python -m ccil_rl.report`` t
 """
 from __future__ import annotations
 
-import argparse
-import sys
 from pathlib import Path
 
 import torch
 from tensordict import TensorDictBase
 from tqdm import tqdm
 
-from ccil_rl.artifacts import merge_seed_record
-from ccil_rl.errors import SavedRunError
 from ccil_rl.labels.neighbours import nearest_rows
+from ccil_rl.measure_cli import measurement_parser, run_measurement
 from ccil_rl.report import LABEL_GEOMETRY_HEADER, label_geometry_rows
 from ccil_rl.saved_runs import load_run_directory, regenerate_saved_labels, run_identity, saved_seeds
 
@@ -79,24 +76,18 @@ def measure(run_dir: Path, labels_per_seed: int) -> dict:
             "labels_per_seed": labels_per_seed, "seeds": seeds, "per_seed": per_seed}
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("run_dir", type=Path)
-    parser.add_argument("--out", type=Path, default=None,
-                        help="JSON file for the per-seed figures; an existing one keeps its other seeds")
-    parser.add_argument("--labels", type=int, default=5000, help="accepted labels measured per seed")
-    args = parser.parse_args()
-    try:
-        record = measure(args.run_dir, args.labels)
-    except SavedRunError as err:
-        sys.exit(f"error: {err}")
-    if args.out:
-        try:
-            record = merge_seed_record(args.out, record, same=("task", "run_key", "labels_per_seed"))
-        except ValueError as err:
-            sys.exit(f"error: {err}")
+def print_record(record: dict) -> None:
+    """The record's table: means over its seeds."""
     print(f"{record['task']}: seeds {record['seeds']}")
     print("\n".join([*LABEL_GEOMETRY_HEADER, *label_geometry_rows(record)]))
+
+
+def main() -> None:
+    parser = measurement_parser(__doc__.splitlines()[0], show=False)
+    parser.add_argument("--labels", type=int, default=5000, help="accepted labels measured per seed")
+    args = parser.parse_args()
+    run_measurement(args, lambda a: measure(a.run_dir, a.labels), print_record,
+                    same=("task", "run_key", "labels_per_seed"))
     if args.out:
         print(f"-> {args.out}")
 

@@ -22,18 +22,16 @@ seed). An existing ``--out`` file keeps the seeds it holds and this run director
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm import tqdm
 
-from ccil_rl.artifacts import merge_seed_record, read_json
 from ccil_rl.config import METHODS
 from ccil_rl.evaluation import alive_steps, episode_returns, perturbed_env
-from ccil_rl.labels.neighbours import nearest_rows
 from ccil_rl.errors import SavedRunError
+from ccil_rl.labels.neighbours import nearest_rows
+from ccil_rl.measure_cli import measurement_parser, run_measurement
 from ccil_rl.pipeline import episode_steps, make_policy
 from ccil_rl.report import LABEL_REACH_HEADER, label_reach_rows
 from ccil_rl.saved_runs import (load_run_directory, load_saved_policy, regenerate_saved_labels, run_identity,
@@ -146,38 +144,16 @@ def measure(args: argparse.Namespace) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("run_dir", type=Path, nargs="?", help="a finished run directory to measure")
-    parser.add_argument("--show", type=Path, nargs="+", default=None, metavar="FILE",
-                        help="print the tables of earlier records instead of measuring")
-    parser.add_argument("--out", type=Path, default=None,
-                        help="JSON file for the per-seed figures; an existing one keeps its other seeds")
+    parser = measurement_parser(__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=10, help="validation episodes per policy and seed")
     parser.add_argument("--states", type=int, default=5000, help="visited states measured per policy and seed")
     parser.add_argument("--top", type=int, default=3, help="observation dimensions listed per method, largest offset first")
     parser.add_argument("--seeds", type=int, nargs="+", default=None,
                         help="seeds to measure (default: every seed with a saved dynamics model)")
     args = parser.parse_args()
-    if (args.run_dir is None) == (args.show is None):
-        sys.exit("error: give either RUN_DIR or --show FILE...")
-    if args.show:
-        for path in args.show:
-            record = read_json(path)
-            if record is None:
-                sys.exit(f"error: {path} is missing or not JSON")
-            print_record(record, args.top)
-        return
-    try:
-        record = measure(args)
-    except SavedRunError as err:
-        sys.exit(f"error: {err}")
-    if args.out:
-        try:
-            record = merge_seed_record(args.out, record, same=("task", "run_key", "episodes", "states"))
-        except ValueError as err:
-            sys.exit(f"error: {err}")
-    print_record(record, args.top)
-    if args.out:
+    record = run_measurement(args, measure, lambda r: print_record(r, args.top),
+                             same=("task", "run_key", "episodes", "states"))
+    if record is not None and args.out:
         print(f"-> {args.out}")
 
 

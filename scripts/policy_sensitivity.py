@@ -17,16 +17,13 @@ different run directories combine); ``python -m ccil_rl.report`` tabulates the f
 """
 from __future__ import annotations
 
-import argparse
-import sys
 from pathlib import Path
 
 import torch
 from torch.func import jacrev, vmap
 
-from ccil_rl.artifacts import merge_seed_record
 from ccil_rl.config import METHODS
-from ccil_rl.errors import SavedRunError
+from ccil_rl.measure_cli import measurement_parser, run_measurement
 from ccil_rl.report import SENSITIVITY_HEADER, sensitivity_rows
 from ccil_rl.saved_runs import load_run_directory, load_saved_policy, run_identity, saved_seeds
 from ccil_rl.transforms import perturb_observation
@@ -68,24 +65,18 @@ def measure(run_dir: Path, count: int) -> dict:
             "observation_levels": levels, "seeds": seeds, "per_seed": per_seed}
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("run_dir", type=Path)
-    parser.add_argument("--out", type=Path, default=None,
-                        help="JSON file for the per-seed figures; an existing one keeps its other seeds")
-    parser.add_argument("--states", type=int, default=5000, help="expert states sampled (fixed seed 0)")
-    args = parser.parse_args()
-    try:
-        record = measure(args.run_dir, args.states)
-    except SavedRunError as err:
-        sys.exit(f"error: {err}")
-    if args.out:
-        try:
-            record = merge_seed_record(args.out, record, same=("task", "run_key", "states", "observation_levels"))
-        except ValueError as err:
-            sys.exit(f"error: {err}")
+def print_record(record: dict) -> None:
+    """The record's table: means over its seeds."""
     print(f"{record['task']}: seeds {record['seeds']}, {record['states']} expert states")
     print("\n".join([*SENSITIVITY_HEADER, *sensitivity_rows(record)]))
+
+
+def main() -> None:
+    parser = measurement_parser(__doc__.splitlines()[0], show=False)
+    parser.add_argument("--states", type=int, default=5000, help="expert states sampled (fixed seed 0)")
+    args = parser.parse_args()
+    run_measurement(args, lambda a: measure(a.run_dir, a.states), print_record,
+                    same=("task", "run_key", "states", "observation_levels"))
     if args.out:
         print(f"-> {args.out}")
 
