@@ -65,13 +65,14 @@ def window_figures(per_step: dict[str, torch.Tensor], alive: torch.Tensor, windo
     return figures
 
 
-def onset(rollout: TensorDictBase, expert, observations: torch.Tensor, scale: torch.Tensor, low: torch.Tensor,
+def onset(rollout: TensorDictBase, expert, reference: torch.Tensor, scale: torch.Tensor, low: torch.Tensor,
           high: torch.Tensor, window: int) -> dict:
-    """The window figures of one ``[B, T]`` rollout against the expert data ``observations``."""
+    """The window figures of one ``[B, T]`` rollout against the expert states ``reference`` (already divided by
+    ``scale``, the policies' input units)."""
     states = rollout["observation"]
     with torch.no_grad():
         expert_action = expert(rollout.select(*expert.in_keys).clone())["action"]
-        distance = nearest_rows(states.reshape(-1, states.shape[-1]) / scale, observations / scale, chunk=CHUNK)[0]
+        distance = nearest_rows(states.reshape(-1, states.shape[-1]) / scale, reference, chunk=CHUNK)[0]
     action = rollout["action"].clamp(low, high)
     per_step = {"nearest_expert": distance.reshape(states.shape[:-1]),
                 "action_error": (action - expert_action.clamp(low, high)).norm(dim=-1),
@@ -86,6 +87,7 @@ def measure(args: argparse.Namespace) -> dict:
     seeds = saved_seeds(args.run_dir, "ccil", args.seeds)
     observations = demos["observation"]
     scale = make_policy(cfg, task, observations).module.obs_norm.scale  # the policies' own input units
+    reference = observations / scale
     expert = task.make_expert()
     perturbation = {"observation": 0.0 if args.clean else float(cfg.eval.observation_noise),
                     "action": 0.0 if args.clean else float(cfg.eval.action_noise)}
@@ -102,10 +104,15 @@ def measure(args: argparse.Namespace) -> dict:
             with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
                 rollout = env.rollout(args.steps, policy, break_when_any_done=False)
             env.close()
-            figures[role] = onset(rollout, expert, observations, scale, task.action_low, task.action_high, args.window)
+            figures[role] = onset(rollout, expert, reference, scale, task.action_low, task.action_high, args.window)
         per_seed[str(seed)] = figures
     return {**run_identity(cfg, task, demos), "episodes": args.episodes, "steps": args.steps, "window": args.window,
             "perturbation": perturbation, "seeds": seeds, "per_seed": per_seed}
+
+
+def window_starts(record: dict) -> range:
+    """The first step of each of the record's windows."""
+    return range(0, record["steps"], record["window"])
 
 
 def mean_curves(record: dict, role: str, key: str) -> list[float]:
@@ -124,7 +131,7 @@ def onset_table(record: dict) -> list[str]:
     for role in ROLES:
         if not any(role in p for p in record["per_seed"].values()):
             continue
-        starts = mean_curves(record, role, "window_start")
+        starts = window_starts(record)
         columns = [mean_curves(record, role, key) for key in
                    ("nearest_expert_p50", "nearest_expert_p90", "action_error_p50", "action_error_p90",
                     "action_size_p50", "ended_fraction")]
@@ -133,7 +140,7 @@ def onset_table(record: dict) -> list[str]:
                   "|---|---|---|---|---|"]
         for i, start in enumerate(starts):
             d50, d90, a50, a90, size, ended = (c[i] for c in columns)
-            lines.append(f"| {start:.0f}–{min(start + record['window'], record['steps']) - 1:.0f} | {d50:.3g} / {d90:.3g} "
+            lines.append(f"| {start}–{min(start + record['window'], record['steps']) - 1} | {d50:.3g} / {d90:.3g} "
                          f"| {a50:.3g} / {a90:.3g} | {size:.3g} | {100 * ended:.0f}% |")
     return lines
 
@@ -145,7 +152,7 @@ def plot_onset(record: dict, path: Path) -> None:
     for role in ROLES:
         if not any(role in p for p in record["per_seed"].values()):
             continue
-        starts = [s + record["window"] / 2 for s in mean_curves(record, role, "window_start")]
+        starts = [s + record["window"] / 2 for s in window_starts(record)]
         line, = axes[0].plot(starts, mean_curves(record, role, "nearest_expert_p50"), label=NAMES[role])
         if role != "expert":
             axes[1].plot(starts, mean_curves(record, role, "action_error_p50"), color=line.get_color(), label=NAMES[role])
