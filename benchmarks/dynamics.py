@@ -1,6 +1,6 @@
 """Cost of one dynamics training step with each continuity option, relative to plain MSE.
 
-Batch 1024, residual MLP 512×512, Adam; obs/action dims 11/3 (Hopper), 39/4 (MetaWorld), 105/8 (Ant).
+Batch 1024, residual MLP 512×512, Adam; obs/action dims 11/3 (Hopper), 39/4 (MetaWorld), 27/8 (Ant).
 Options at their config defaults (``conf/dynamics/*.yaml``). The spectral option includes its projection.
 
 ``python benchmarks/dynamics.py [--steps 30]``
@@ -67,7 +67,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=30)
     args = parser.parse_args()
     cases = []
-    for obs_dim, act_dim in ((11, 3), (39, 4), (105, 8)):
+    for obs_dim, act_dim in ((11, 3), (39, 4), (27, 8)):
         # options interleaved with the reference so machine noise hits both alike
         for option in ("spectral", "sampling", "jacobian", "slack"):
             ref = step_time(obs_dim, act_dim, "none", args.steps)

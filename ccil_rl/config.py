@@ -12,12 +12,13 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
 from ccil_rl.errors import ConfigError
-from ccil_rl.labels.labeler import MODES, SOLVERS
+from ccil_rl.labels.labeler import INITS as LABEL_INITS, MODES, SOLVERS
 from ccil_rl.objectives.dynamics import CONTINUITY_OPTIONS
 from ccil_rl.transforms import NOISE_MODES
 
 METHODS = ("bc", "noisebc", "ccil")
 ACTIVATIONS = ("relu", "tanh", "elu")
+EPOCHS_OVER = ("training_set", "expert_data")
 DATA_SOURCES = ("expert", "npz", "d4rl_paper", "release_pickle", "minari", "d4rl")
 
 
@@ -74,6 +75,9 @@ class DynamicsConfig:
 class LabelsConfig:
     mode: str = "disturbed_action"
     solver: str = "explicit"
+    # where the solvers start, and so where the explicit solver evaluates f: target (the state the label must
+    # reach: s*_t for BackTrack, s*_{t+1} for DisturbedAction, the release's backward Euler) or expert_state (s*_t)
+    init: str = "target"
     dynamics: str = "learned"  # learned: the trained model; true: the task's true_dynamics (Algorithm 2)
     num_draws: int = 20
     action_noise: float = 1e-5
@@ -85,11 +89,15 @@ class LabelsConfig:
 
 @dataclass
 class PolicyConfig:
-    hidden: list[int] = field(default_factory=lambda: [64, 64])
+    name: str = "custom"  # the policy class a run used: release (the authors' 256x256 + tanh), mlp64 (appendix D.3)
+    hidden: list[int] = field(default_factory=lambda: [256, 256])
     activation: str = "relu"
-    tanh_output: bool = False
+    tanh_output: bool = True
     obs_std_eps: float = 0.0  # added to the input standardisation's std (d3rlpy's scaler: 1e-3)
-    epochs: float = 100  # passes over the expert data; every method gets the same number of steps
+    epochs: float = 100  # passes over what epochs_over names
+    # training_set: epochs over the method's own training set (expert + labels for CCIL; the release's rule);
+    # expert_data: epochs over the expert data, so every method gets the same number of steps
+    epochs_over: str = "training_set"
     batch_size: int = 512
     lr: float = 1e-3
     expert_fraction: Optional[float] = 0.5  # share of each CCIL batch from expert data; None: by size
@@ -209,6 +217,8 @@ def validate_config(cfg: Any) -> None:
            sel.retrain)
     _check(lab.mode in MODES, "labels.mode", f"one of {MODES}", lab.mode)
     _check(lab.solver in SOLVERS, "labels.solver", f"one of {SOLVERS}", lab.solver)
+    _check(lab.init in LABEL_INITS, "labels.init", f"one of {LABEL_INITS}", lab.init)
+    _check(pol.epochs_over in EPOCHS_OVER, "policy.epochs_over", f"one of {EPOCHS_OVER}", pol.epochs_over)
     _check(lab.dynamics in ("learned", "true"), "labels.dynamics", "'learned' or 'true'", lab.dynamics)
     _check(lab.tolerance > 0, "labels.tolerance", "a positive number (ε_opt)", lab.tolerance)
     _check(lab.max_distance is None or lab.max_distance >= 0, "labels.max_distance", "a non-negative number or null (ε_rej)", lab.max_distance)

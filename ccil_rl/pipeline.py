@@ -36,7 +36,7 @@ from torchrl.record.loggers import Logger, get_logger
 from ccil_rl.artifacts import file_lock, load_tensors, read_json, save_tensors, write_json
 from ccil_rl.config import METHODS, validate_config
 from ccil_rl.errors import ConfigError
-from ccil_rl.data.buffers import DYNAMICS_KEYS, make_buffer, make_mixed_buffer
+from ccil_rl.data.buffers import BC_KEYS, DYNAMICS_KEYS, make_buffer, make_mixed_buffer
 from ccil_rl.data.demos import (
     collect_demonstrations,
     fingerprint,
@@ -169,7 +169,10 @@ def train_dynamics(
     trainer.train()
     if projection is not None:
         projection.exact()
-    return model, dynamics_figures(model, train, validation, steps, dcfg)
+    figures = dynamics_figures(model, train, validation, steps, dcfg)
+    if dcfg.continuity == "slack":
+        figures["slack_kept_fraction"] = loss.kept_fraction(train)  # share of training transitions w(s) keeps
+    return model, figures
 
 
 @torch.no_grad()
@@ -227,6 +230,7 @@ def generate_labels(
         residual,
         mode=lcfg.mode,
         solver=lcfg.solver,
+        init=lcfg.init,
         num_draws=lcfg.num_draws,
         action_noise=lcfg.action_noise,
         tolerance=lcfg.tolerance,
@@ -261,12 +265,45 @@ def generate_labels(
 
 
 # ------------------------------------------------------------------------------------------- policies
-def make_policy(cfg: DictConfig, task: TaskSpec, observations: torch.Tensor) -> Actor:
-    """The BC policy ``cfg.policy`` describes for ``task``, its input standardisation fitted on ``observations``."""
+def make_policy(
+    cfg: DictConfig, task: TaskSpec, observations: torch.Tensor, actions: torch.Tensor | None = None,
+    weights: torch.Tensor | None = None,
+) -> Actor:
+    """The BC policy ``cfg.policy`` describes for ``task``, fitted to its training set: input standardisation
+    on ``observations`` (rows weighted by ``weights``), output range on ``actions`` (the action box without)."""
     pcfg = cfg.policy
     return make_bc_policy(task.obs_dim, task.action_dim, task.action_low, task.action_high, hidden=tuple(pcfg.hidden),
                           activation=pcfg.activation, tanh_output=pcfg.tanh_output, obs_std_eps=pcfg.obs_std_eps,
-                          observations=observations)
+                          observations=observations, actions=actions, weights=weights)
+
+
+def policy_training_set(
+    method: str, demos: TensorDictBase, labels: TensorDictBase | None, expert_fraction: float | None
+) -> tuple[TensorDictBase, TensorDictBase | None, torch.Tensor | None, float]:
+    """What ``method`` trains on: the expert data, the accepted labels (CCIL only), each row's sampling weight
+    (None: uniform over the union) and the training set's size as the sampler sees it — ``n_expert + n_labels``
+    for the plain union, ``n_expert / expert_fraction`` when every batch holds that share of expert rows (so an
+    epoch is one pass over the expert data, as the release's ``balance`` repeats it)."""
+    if method != "ccil":
+        return demos, None, None, float(demos.shape[0])
+    if labels is None:
+        raise ValueError("ccil needs labels")
+    accepted = labels[labels["accepted"]]
+    n_expert, n_labels = demos.shape[0], accepted.shape[0]
+    if n_labels == 0:
+        return demos, None, None, float(n_expert)
+    if expert_fraction is None:
+        return demos, accepted, None, float(n_expert + n_labels)
+    weights = torch.cat((torch.full((n_expert,), expert_fraction / n_expert),
+                         torch.full((n_labels,), (1 - expert_fraction) / n_labels)))
+    return demos, accepted, weights, n_expert / expert_fraction
+
+
+def policy_steps(pcfg: DictConfig, n_expert: int, training_size: float, cap: int | None) -> int:
+    """Optimiser steps of a policy: ``policy.epochs`` passes over its own training set (the release's rule) or,
+    with ``policy.epochs_over=expert_data``, over the expert data (every method the same steps); capped by ``cap``."""
+    size = training_size if pcfg.epochs_over == "training_set" else n_expert
+    return _optim_steps(pcfg.epochs, size, pcfg.batch_size, cap)
 
 
 def train_policy(
@@ -284,26 +321,22 @@ def train_policy(
 ):
     """Train the BC policy of ``method`` (bc | noisebc | ccil); the methods differ only in their data."""
     pcfg = cfg.policy
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; expected one of {METHODS}")
     torch.manual_seed(seed)
-    obs = demos["observation"]
-    policy = make_policy(cfg, task, obs)
+    expert, generated, weights, size = policy_training_set(method, demos, labels, pcfg.expert_fraction)
+    rows = expert if generated is None else torch.cat((expert.select(*BC_KEYS), generated.select(*BC_KEYS)))
+    policy = make_policy(cfg, task, rows["observation"], rows["action"], weights)
     generators = ()
     if method == "noisebc":
-        noise = StateNoise(cfg.noisebc.sigma, scale=obs.std(0), mode=cfg.noisebc.mode, seed=seed)
-        buffer = make_buffer(demos, transform=noise)
+        noise = StateNoise(cfg.noisebc.sigma, scale=expert["observation"].std(0), mode=cfg.noisebc.mode, seed=seed)
+        buffer = make_buffer(expert, transform=noise)
         generators = (noise.generator,)
-    elif method == "ccil":
-        if labels is None:
-            raise ValueError("ccil needs labels")
-        accepted = labels[labels["accepted"]]
-        buffer = make_buffer(demos)
-        if accepted.shape[0] > 0:
-            buffer = make_mixed_buffer(buffer, accepted, expert_fraction=pcfg.expert_fraction)
-    elif method == "bc":
-        buffer = make_buffer(demos)
     else:
-        raise ValueError(f"unknown method {method!r}; expected one of {METHODS}")
-    steps = _optim_steps(pcfg.epochs, demos.shape[0], pcfg.batch_size, cfg.budget.max_policy_steps)
+        buffer = make_buffer(expert)
+        if generated is not None:
+            buffer = make_mixed_buffer(buffer, generated, expert_fraction=pcfg.expert_fraction)
+    steps = policy_steps(pcfg, demos.shape[0], size, cfg.budget.max_policy_steps)
     with warnings.catch_warnings():  # BCLoss warns about an annotation it does not declare itself
         warnings.filterwarnings("ignore", message=".*wasn't part of the annotations.*")
         bc_loss = BCLoss(policy, loss_function="mse")

@@ -4,7 +4,7 @@ defaults:
   - data: expert
   - dynamics: sampling
   - labels: disturbed_action
-  - policy: mlp64
+  - policy: release
   - method: all
   - task: pendulum_cont
   - budget: default

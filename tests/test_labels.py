@@ -52,17 +52,41 @@ def test_disturbed_action_root_on_a_linear_system(linear_system, solver):
     assert torch.equal(labels["target_observation"], target)
 
 
+@pytest.mark.parametrize("init", ["target", "expert_state"])
 @pytest.mark.parametrize("mode", ["backtrack", "disturbed_action"])
-def test_explicit_is_one_fixed_point_step(linear_system, mode):
+def test_explicit_is_one_fixed_point_step_from_the_named_start(linear_system, mode, init):
     A, B, f, td = linear_system
     draws = 3 if mode == "disturbed_action" else 1
-    labels = CorrectiveLabeler(f, mode=mode, solver="explicit", num_draws=draws, action_noise=0.05)(td)
+    labels = CorrectiveLabeler(f, mode=mode, solver="explicit", init=init, num_draws=draws, action_noise=0.05)(td)
     obs = td["observation"].repeat_interleave(draws, 0)
     target = td["observation"] if mode == "backtrack" else td["next", "observation"].repeat_interleave(draws, 0)
-    torch.testing.assert_close(labels["observation"], target - f(obs, labels["action"]))
+    start = target if init == "target" else obs
+    # target: s^G = target − f(target, a) (for DisturbedAction the release's next_s − f(next_s, a + Δ));
+    # expert_state: s^G = target − f(s*_t, a)
+    torch.testing.assert_close(labels["observation"], target - f(start, labels["action"]))
     assert labels["converged"].all()  # explicit labels are always "converged" when finite
-    one_step = solve_fixed_point(f, obs, labels["action"], target, tolerance=0.0, max_iterations=1)[0]
+    one_step = solve_fixed_point(f, start, labels["action"], target, tolerance=0.0, max_iterations=1)[0]
     torch.testing.assert_close(labels["observation"], one_step)
+
+
+def test_explicit_disturbed_action_from_the_expert_state_carries_no_correction_with_a_tiny_delta(linear_system):
+    """With δ = 1e-5 and the true dynamics, ``s*_{t+1} − f(s*_t, a*_t + Δ)`` is ``s*_t`` to within ``‖B‖·δ``: a copy
+    of the expert point. Started from the target, the label moves off it by ``f(s*_t) − f(s*_{t+1})``."""
+    A, B, f, td = linear_system
+    make = lambda init: CorrectiveLabeler(f, mode="disturbed_action", solver="explicit", init=init, num_draws=2,
+                                          action_noise=1e-5)(td)
+    obs = td["observation"].repeat_interleave(2, 0)
+    at_expert = (make("expert_state")["observation"] - obs).norm(dim=-1)
+    at_target = (make("target")["observation"] - obs).norm(dim=-1)
+    assert float(at_expert.max()) < 1e-4
+    assert float(at_target.median()) > 100 * float(at_expert.max())
+
+
+def test_labels_start_from_the_target_by_default(linear_system):
+    A, B, f, td = linear_system
+    default = CorrectiveLabeler(f, mode="disturbed_action", num_draws=2, action_noise=0.05, seed=3)(td)
+    named = CorrectiveLabeler(f, mode="disturbed_action", init="target", num_draws=2, action_noise=0.05, seed=3)(td)
+    assert torch.equal(default["observation"], named["observation"])
 
 
 def test_solvers_directly(linear_system):
@@ -240,6 +264,8 @@ def test_invalid_arguments_raise(linear_system):
             CorrectiveLabeler(f, error_quantile=q)
     with pytest.raises(ValueError, match="num_draws"):
         CorrectiveLabeler(f, num_draws=0)
+    with pytest.raises(ValueError, match="init"):
+        CorrectiveLabeler(f, init="halfway")
 
 
 def test_labels_are_reproducible_by_seed(linear_system):

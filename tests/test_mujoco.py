@@ -14,7 +14,7 @@ from torchrl.envs.utils import check_env_specs
 
 from ccil_rl.data.demos import load_demonstrations, validate_demonstrations
 from ccil_rl.datasets import PAPER_DATA, paper_data_path
-from ccil_rl.envs.mujoco import GYM_IDS, make_mujoco_env
+from ccil_rl.envs.mujoco import MujocoOracle, make_gym_env, make_mujoco_env
 from ccil_rl.errors import ConfigError, DataError
 from ccil_rl.experts import sac
 from ccil_rl.pipeline import prepare_demonstrations
@@ -59,11 +59,55 @@ def test_unknown_task_and_bad_batch_are_one_line_errors():
 
 
 @pytest.mark.parametrize("name,obs_dim,action_dim,demos", [
-    ("hopper", 11, 3, 25), ("halfcheetah", 17, 6, 50), ("ant", 105, 8, 10), ("walker2d", 17, 6, 20)])
+    ("hopper", 11, 3, 25), ("halfcheetah", 17, 6, 50), ("ant", 27, 8, 10), ("walker2d", 17, 6, 20)])
 def test_task_specs(name, obs_dim, action_dim, demos):
     task = get_task(name)
     assert (task.obs_dim, task.action_dim, task.num_demos, task.horizon) == (obs_dim, action_dim, demos, 1000)
     assert task.true_dynamics is None and task.success_fn is None
+
+
+def test_ant_observation_has_27_values_without_contact_forces():
+    """Ant-v5 without its 78 contact forces: the 27 values the paper's D4RL data had in effect (its forces were
+    all zero), in the env, the task spec and the oracle alike."""
+    env = make_mujoco_env("ant", num_envs=2, seed=0)
+    assert env.observation_spec["observation"].shape == (2, 27)
+    assert env.rollout(3, break_when_any_done=False)["next", "observation"].shape == (2, 3, 27)
+    assert get_task("ant").obs_dim == 27
+    assert "leaves out the contact forces" in get_task("ant").description
+    oracle = MujocoOracle("ant")
+    assert oracle.env.observation_space.shape == (27,) and oracle.hidden == 2  # the torso's x and y
+
+
+def test_ant_expert_trained_with_contact_forces_acts_on_the_27_values():
+    """The committed Ant weights take the 105-value observation; the expert feeds them zeros for the contact
+    forces (as in the paper's D4RL data), so it acts on the env's 27 values and still walks forward."""
+    weights = json.loads(sac.expert_weights_path("ant").with_suffix(".json").read_text())
+    expert = get_task("ant").make_expert()
+    assert list(expert.in_keys) == ["observation"] and list(expert.out_keys) == ["action"]
+    obs = torch.randn(4, 27)
+    padded = torch.cat((obs, torch.zeros(4, weights["obs_dim"] - 27)), -1)
+    net = sac.make_actor_net(weights["obs_dim"], 8, weights["hidden"])
+    net.load_state_dict(torch.load(sac.expert_weights_path("ant"), weights_only=True))
+    torch.testing.assert_close(expert(observation=obs), torch.tanh(net(padded)[0]))
+    env = make_mujoco_env("ant", num_envs=2, seed=0)
+    with torch.no_grad():
+        rollout = env.rollout(50, expert, break_when_any_done=False)
+    assert rollout["action"].shape == (2, 50, 8) and rollout["action"].abs().max() <= 1
+    assert not rollout["next", "terminated"].any()
+    assert (rollout["next", "observation"][..., 13].mean(-1) > 1).all()  # the torso's x velocity: it walks forward
+
+
+def test_an_expert_wider_than_its_env_is_zero_padded_and_a_narrower_one_refused(tmp_path, monkeypatch):
+    monkeypatch.setattr(sac, "WEIGHTS_DIR", tmp_path)
+    net = sac.make_actor_net(7, 2, [16])
+    torch.save(net.state_dict(), sac.expert_weights_path("hopper"))
+    sac.expert_weights_path("hopper").with_suffix(".json").write_text(
+        json.dumps({"obs_dim": 7, "action_dim": 2, "hidden": [16]}))
+    obs = torch.randn(3, 5)
+    torch.testing.assert_close(sac.load_sac_expert("hopper", obs_dim=5)(observation=obs),
+                               torch.tanh(net(torch.cat((obs, torch.zeros(3, 2)), -1))[0]))
+    with pytest.raises(DataError, match="take 7 observation values, the env gives 11"):
+        sac.load_sac_expert("hopper")
 
 
 def test_missing_expert_weights_say_how_to_train(tmp_path, monkeypatch):
@@ -150,11 +194,11 @@ def test_sac_training_resumes_from_the_portable_state_alone(tmp_path):
 def test_the_oracle_reproduces_the_simulators_next_observation(task):
     """Resetting MuJoCo to an observation and stepping it gives the env's own next observation; rows whose
     observed velocities sit at the clip are reported as unknown (NaN), never as a wrong state."""
-    import gymnasium as gym
     import numpy as np
 
-    env = gym.make(GYM_IDS[task])
+    env = make_gym_env(task)
     obs, _ = env.reset(seed=3)
+    assert obs.shape == (get_task(task).obs_dim,)
     oracle = get_task(task).oracle_dynamics
     rng = np.random.default_rng(0)
     known = 0
@@ -180,7 +224,7 @@ def test_labels_of_a_mujoco_task_get_oracle_errors_from_the_simulator():
     task = get_task("hopper")
     demos = load_demonstrations(paper_data_path("hopper"))[:300]
     model = ResidualDynamics(11, 3, hidden=(32,)).fit_normalization(demos)
-    lcfg = OmegaConf.create({"dynamics": "learned", "mode": "backtrack", "solver": "explicit", "num_draws": 1,
+    lcfg = OmegaConf.create({"dynamics": "learned", "mode": "backtrack", "solver": "explicit", "init": "target", "num_draws": 1,
                              "action_noise": 0.0, "tolerance": 1e-5, "max_iterations": 10, "max_distance": None,
                              "error_quantile": None})
     _, stats = generate_labels(demos, lcfg, task, model=model, seed=0)
@@ -198,7 +242,7 @@ def test_mujoco_labels_get_a_certificate_from_finite_differences_of_the_simulato
     task = get_task("hopper")
     demos = load_demonstrations(paper_data_path("hopper"))[:200]
     model = ResidualDynamics(11, 3, hidden=(32,)).fit_normalization(demos).requires_grad_(False)
-    lcfg = OmegaConf.create({"dynamics": "learned", "mode": "backtrack", "solver": "explicit", "num_draws": 1,
+    lcfg = OmegaConf.create({"dynamics": "learned", "mode": "backtrack", "solver": "explicit", "init": "target", "num_draws": 1,
                              "action_noise": 0.0, "tolerance": 1e-5, "max_iterations": 10, "max_distance": None,
                              "error_quantile": None})
     labels, stats = generate_labels(demos, lcfg, task, model=model, seed=0)

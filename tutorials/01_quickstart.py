@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -94,7 +96,7 @@ scores = {}
 for name, buffer in buffers.items():
     torch.manual_seed(0)
     policy = make_bc_policy(task.obs_dim, task.action_dim, task.action_low, task.action_high,
-                            observations=demos["observation"])
+                            observations=demos["observation"], actions=demos["action"])
     make_offline_trainer(BCLoss(policy, loss_function="mse"), buffer, optim_steps=BC_STEPS, batch_size=512,
                          progress_bar=False).train()
     scores[name] = evaluate_policy(task.make_env, policy, episodes=EPISODES, max_steps=task.horizon, seed=1234,

@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -207,7 +209,7 @@ for name, buffer in {"bc": make_buffer(mw_demos),
                      "ccil": make_mixed_buffer(make_buffer(mw_demos), accepted, expert_fraction=0.5)}.items():
     torch.manual_seed(0)
     policy = make_bc_policy(task.obs_dim, task.action_dim, task.action_low, task.action_high,
-                            observations=mw_demos["observation"])
+                            observations=mw_demos["observation"], actions=mw_demos["action"])
     make_offline_trainer(BCLoss(policy, loss_function="mse"), buffer, optim_steps=BC_STEPS, batch_size=512,
                          progress_bar=False).train()
     scores[name] = evaluate_policy(task.make_env, policy, episodes=EPISODES, max_steps=MW_HORIZON, seed=1234,

@@ -16,6 +16,9 @@ from ccil_rl.experts.sac import load_sac_expert
 from ccil_rl.task_spec import TaskSpec
 
 NUM_DEMOS = {"hopper": 25, "halfcheetah": 50, "ant": 10, "walker2d": 20}
+DESCRIPTION_NOTES = {
+    "ant": "; the observation leaves out the contact forces (27 values, as in the paper's D4RL data)",
+}
 
 
 def _env_factory(task: str):
@@ -53,7 +56,7 @@ def _mujoco_task(task: str) -> TaskSpec:
         true_dynamics=None,
         oracle_dynamics=_oracle_factory(task),
         kick_velocity="qvel",
-        description=f"{GYM_IDS[task]} locomotion, SAC expert",
+        description=f"{GYM_IDS[task]} locomotion, SAC expert" + DESCRIPTION_NOTES.get(task, ""),
     )
 
 

@@ -2,7 +2,8 @@
 
 Rows are the sub-envs of a gymnasium ``SyncVectorEnv`` in same-step autoreset mode, so one batched policy
 call acts in all of them; TorchRL writes the true terminal observation into ``("next", "observation")``.
-Observations are float32 and only ``observation`` is kept (the envs' info entries are dropped).
+Observations are float32 and only ``observation`` is kept (the envs' info entries are dropped). Ant's leaves out
+the contact forces (27 values), as they were in effect in the paper's D4RL data (see :data:`GYM_KWARGS`).
 """
 from __future__ import annotations
 
@@ -19,7 +20,11 @@ GYM_IDS = {
     "ant": "Ant-v5",
     "walker2d": "Walker2d-v5",
 }
-DIMS = {"hopper": (11, 3), "halfcheetah": (17, 6), "ant": (105, 8), "walker2d": (17, 6)}
+# gymnasium kwargs per task, used by the envs and the oracle alike. Ant-v5 appends 78 contact forces (cfrc_ext)
+# by default; in the paper's D4RL data they were all zero (a mujoco-py 2.0 bug), so its Ant observation, and the
+# label threshold ε = 4 measured in it, had 27 effective values: leave them out.
+GYM_KWARGS = {"ant": {"include_cfrc_ext_in_observation": False}}
+DIMS = {"hopper": (11, 3), "halfcheetah": (17, 6), "ant": (27, 8), "walker2d": (17, 6)}
 EPISODE_STEPS = 1000
 
 
@@ -34,6 +39,11 @@ class DropInfo(gym.Wrapper):
         return self.env.reset(**kwargs)[0], {}
 
 
+def make_gym_env(task: str, **kwargs) -> gym.Env:
+    """The gymnasium env of ``task`` with its :data:`GYM_KWARGS`."""
+    return gym.make(GYM_IDS[task], **GYM_KWARGS.get(task, {}), **kwargs)
+
+
 def make_mujoco_env(task: str, num_envs: int = 1, seed: int = 0) -> EnvBase:
     """``num_envs`` seeded episodes of ``task`` (one of :data:`GYM_IDS`) with the envs' own termination."""
     if task not in GYM_IDS:
@@ -42,9 +52,8 @@ def make_mujoco_env(task: str, num_envs: int = 1, seed: int = 0) -> EnvBase:
         raise ConfigError(f"num_envs must be >= 1, got {num_envs}")
     from torchrl.envs import GymWrapper
 
-    gym_id = GYM_IDS[task]
     vector = gym.vector.SyncVectorEnv(
-        [lambda: DropInfo(gym.make(gym_id, max_episode_steps=EPISODE_STEPS)) for _ in range(num_envs)],
+        [lambda: DropInfo(make_gym_env(task, max_episode_steps=EPISODE_STEPS)) for _ in range(num_envs)],
         autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,
     )
     env = GymWrapper(vector)
@@ -68,12 +77,12 @@ class MujocoOracle:
     def __init__(self, task: str) -> None:
         if task not in GYM_IDS:
             raise ConfigError(f"mujoco task '{task}' unknown; known: {', '.join(GYM_IDS)}")
-        self.env = gym.make(GYM_IDS[task]).unwrapped
+        self.env = make_gym_env(task).unwrapped
         self.env.reset(seed=0)
         model = self.env.model
         self.nq, self.nv = model.nq, model.nv
-        # positions left out of the observation (Ant's also holds contact forces after qpos and qvel)
-        self.hidden = 2 if task == "ant" else self.nq + self.nv - self.env.observation_space.shape[0]
+        # positions left out of the observation (the observation is the rest of qpos, then qvel)
+        self.hidden = self.nq + self.nv - self.env.observation_space.shape[0]
         self.velocity_clip = self.VELOCITY_CLIP.get(task)
 
     def __call__(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:

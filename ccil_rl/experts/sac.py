@@ -2,7 +2,8 @@
 
 The actor is TorchRL's standard ``ProbabilisticActor`` with a ``TanhNormal`` head; the expert that records
 demonstrations acts with ``tanh(loc)`` (the distribution's mode before squashing), a plain deterministic
-``TensorDictModule`` whose weights are a small committed file.
+``TensorDictModule`` whose weights are a small committed file (zero-padded where the weights take more
+observation values than the env gives: Ant's contact forces).
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from torch import nn
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.envs.utils import ExplorationType
 
+from ccil_rl.envs.mujoco import DIMS
 from ccil_rl.errors import DataError
 
 WEIGHTS_DIR = Path(__file__).parent / "weights"
@@ -60,6 +62,18 @@ class SquashedMean(nn.Module):
         return torch.tanh(loc)
 
 
+class TrailingZeros(nn.Module):
+    """The observation with ``count`` zeros appended: the input of a net trained on an observation that held
+    values the env now leaves out at its end (Ant's contact forces)."""
+
+    def __init__(self, count: int):
+        super().__init__()
+        self.count = count
+
+    def forward(self, observation: torch.Tensor) -> torch.Tensor:
+        return torch.cat((observation, observation.new_zeros(*observation.shape[:-1], self.count)), -1)
+
+
 def deterministic_expert(actor_net: nn.Module) -> TensorDictModule:
     """The expert module (``observation -> action``) of an actor net."""
     return TensorDictModule(SquashedMean(actor_net), ["observation"], ["action"])
@@ -69,8 +83,14 @@ def expert_weights_path(task: str) -> Path:
     return WEIGHTS_DIR / f"{task}_sac.pt"
 
 
-def load_sac_expert(task: str) -> TensorDictModule:
-    """The committed SAC expert of ``task``; a :class:`DataError` saying how to train one if it is missing."""
+def load_sac_expert(task: str, obs_dim: int | None = None) -> TensorDictModule:
+    """The committed SAC expert of ``task``, acting on ``obs_dim`` observation values (default: the task's in
+    ``DIMS``); a :class:`DataError` saying how to train one if it is missing.
+
+    Weights trained on a wider observation get zeros for the values left out: the committed Ant expert was
+    trained with Ant-v5's 78 contact forces, which the env now leaves out; fed zeros in their place, as in the
+    paper's D4RL data, it still walks (about 3770 instead of 4000).
+    """
     path = expert_weights_path(task)
     info_path = path.with_suffix(".json")
     if not path.exists() or not info_path.exists():
@@ -81,4 +101,11 @@ def load_sac_expert(task: str) -> TensorDictModule:
     info = json.loads(info_path.read_text())
     net = make_actor_net(info["obs_dim"], info["action_dim"], info["hidden"])
     net.load_state_dict(torch.load(path, map_location="cpu", weights_only=True))
-    return deterministic_expert(net.eval())
+    width = info["obs_dim"]  # the observation width the weights take (load_state_dict checked the shapes)
+    if obs_dim is None:
+        obs_dim = DIMS[task][0] if task in DIMS else width
+    if obs_dim > width:
+        raise DataError(f"expert: the weights of '{task}' at {path} take {width} observation values, "
+                        f"the env gives {obs_dim}; retrain them")
+    net = net.eval()
+    return deterministic_expert(net if obs_dim == width else nn.Sequential(TrailingZeros(width - obs_dim), net))

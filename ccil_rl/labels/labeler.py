@@ -6,9 +6,12 @@ For each expert transition ``(s*_t, a*_t, s*_{t+1})``:
 * **DisturbedAction** draws ``Δ ~ N(0, δ²I)`` and finds ``s^G`` with ``s^G + f(s^G, a*_t + Δ) = s*_{t+1}``,
   labelled ``a*_t + Δ`` (several draws per point).
 
-Solvers: ``explicit`` (one fixed-point step from ``s*_t``: ``s^G = target − f(s*_t, a)``; for BackTrack this is
-the release's ``backward_euler``), ``fixed_point`` (iterate that map to the exact root) and ``newton``
-(``J = I + ∂f/∂s``). Implicit solvers drop roots that do not converge to ``tolerance``.
+Solvers: ``explicit`` (one fixed-point step ``s^G = target − f(s_0, a)`` from a starting point ``s_0``),
+``fixed_point`` (iterate that map to the exact root) and ``newton`` (``J = I + ∂f/∂s``). Implicit solvers drop
+roots that do not converge to ``tolerance``. ``init`` names ``s_0``: ``target`` (the state the label must reach;
+for DisturbedAction ``s^G = s*_{t+1} − f(s*_{t+1}, a*_t + Δ)``, the release's backward Euler) or ``expert_state``
+(``s*_t``; for DisturbedAction ``s^G = s*_{t+1} − f(s*_t, a*_t + Δ)``, which with a small δ lands on ``s*_t`` plus
+the model's error). For BackTrack the two coincide (``target = s*_t``): the release's ``backward_euler_fast``.
 
 ``f`` is the learned :class:`~ccil_rl.modules.dynamics.ResidualDynamics` or, in known-dynamics mode
 (Algorithm 2), the task's true one-step map.
@@ -32,6 +35,7 @@ from ccil_rl.modules.lipschitz import jacobian_spectral_norm, power_iteration_no
 
 MODES = ("backtrack", "disturbed_action")
 SOLVERS = ("explicit", "fixed_point", "newton")
+INITS = ("target", "expert_state")
 
 
 def residual_from_next_state(next_state_fn: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]) -> ResidualFn:
@@ -46,6 +50,7 @@ class CorrectiveLabeler(TensorDictModuleBase):
         residual_fn: ``f(s, a)`` with ``s' = s + f(s, a)``, batched; a :class:`ResidualDynamics` is accepted.
         mode: ``backtrack`` or ``disturbed_action``.
         solver: ``explicit``, ``fixed_point`` or ``newton``.
+        init: where the solvers start: ``target`` or ``expert_state`` (see the module docstring).
         num_draws: DisturbedAction draws per expert transition.
         action_noise: δ, the std of DisturbedAction's action noise.
         tolerance: ε_opt, the root-residual norm under which an implicit root counts as converged.
@@ -78,6 +83,7 @@ class CorrectiveLabeler(TensorDictModuleBase):
         *,
         mode: str = "backtrack",
         solver: str = "explicit",
+        init: str = "target",
         num_draws: int = 1,
         action_noise: float = 1e-5,
         tolerance: float = 1e-5,
@@ -96,6 +102,8 @@ class CorrectiveLabeler(TensorDictModuleBase):
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         if solver not in SOLVERS:
             raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
+        if init not in INITS:
+            raise ValueError(f"init must be one of {INITS}, got {init!r}")
         if num_draws < 1:
             raise ValueError(f"num_draws must be at least 1, got {num_draws}")
         if error_quantile is not None and not 0.0 <= error_quantile <= 1.0:
@@ -106,7 +114,7 @@ class CorrectiveLabeler(TensorDictModuleBase):
         if self.model is not None:
             residual_fn = self.model.residual
         self.residual_fn = residual_fn
-        self.mode, self.solver = mode, solver
+        self.mode, self.solver, self.init = mode, solver, init
         self.num_draws = num_draws if mode == "disturbed_action" else 1
         self.action_noise = action_noise
         self.tolerance, self.max_iterations = tolerance, max_iterations
@@ -155,7 +163,7 @@ class CorrectiveLabeler(TensorDictModuleBase):
             anchor_obs, anchor_act = obs.repeat_interleave(reps, 0), act.repeat_interleave(reps, 0)
             label_action = self._clip_action(anchor_act + noise)
             target = nxt.repeat_interleave(reps, 0)
-        state, converged = self._solve(anchor_obs, label_action, target)
+        state, converged = self._solve(target if self.init == "target" else anchor_obs, label_action, target)
         converged = converged & torch.isfinite(state).all(-1)
         state = torch.where(converged[..., None], state, anchor_obs)
         if self.estimate_error:

@@ -9,7 +9,9 @@ from torchrl.modules import MLP
 class SlackNetwork(nn.Module):
     """Per-sample keep-weights in (0, 1): a weight near 0 lets the dynamics model skip a transition.
 
-    The sigmoid is the relaxation of the L0 count of skipped samples; the loss charges β per skip.
+    The sigmoid is the relaxation of the L0 count of skipped samples; the loss charges β per skip
+    (:class:`~ccil_rl.objectives.dynamics.DynamicsLoss`, paper Eq. 3), so training pushes a sample's weight
+    down exactly when its cost ``‖g(x) − t‖² + λ·violation`` exceeds β.
     """
 
     def __init__(self, obs_dim: int, hidden: tuple[int, ...] = (64, 32), init_bias: float = 3.0) -> None:

@@ -9,8 +9,18 @@ Options:
                   (:class:`~ccil_rl.modules.lipschitz.SpectralProjection`).
     ``sampling``  ``λ · E_Δ max(‖g(x+Δ) − g(x)‖ / ‖Δ‖ − L, 0)``, Δ ~ N(0, σ²I) (appendix Eq. 9).
     ``jacobian``  ``λ · max(‖J_g(x)‖₂ − L, 0)`` at data points, ‖J‖₂ by power iteration with JVPs.
-    ``slack``     per-sample keep-weights w(s) from a slack network: ``E[w·mse] + β·E[1 − w]`` plus the
-                  chosen Lipschitz penalty (``sampling`` or ``jacobian``) weighted by w (paper Eq. 3).
+    ``slack``     paper Eq. 3, with per-sample keep-weights w(s) ∈ (0, 1) from a :class:`SlackNetwork`:
+                  ``E[ w·( ‖g(x) − t‖² + λ·v(x) ) ] + β·E[1 − w]``, where ``t`` is the normalised residual
+                  target, ``‖·‖²`` the squared L2 norm summed over the output dimensions (not averaged),
+                  ``v`` the hinge of the chosen Lipschitz penalty (``slack_penalty``: the ``sampling`` or
+                  ``jacobian`` violation above, or ``none`` for v = 0) and β the cost per skipped sample.
+                  A sample is dropped (its weight's logit pushed down) iff ``‖g(x) − t‖² + λ·v(x) > β``.
+                  Reported as ``loss_dynamics = E[w·‖g(x) − t‖²]``, ``loss_lipschitz = λ·E[w·v]`` (on a
+                  random ``penalty_fraction`` of the batch, an unbiased estimate) and ``loss_slack = β·E[1 − w]``.
+
+The diagnostic ``mse`` is always the unweighted per-dimension mean ``E[mean_d (g(x) − t)²]``, comparable across
+options; with ``slack``, ``kept_fraction`` is the share of the batch with ``w > 0.5``
+(:meth:`DynamicsLoss.keep_weights` gives the weights themselves).
 """
 from __future__ import annotations
 
@@ -120,6 +130,19 @@ class DynamicsLoss(LossModule):
                                      iterations=self.power_iterations, differentiable=True)
         return (sigma - self.lipschitz).clamp_min(0)
 
+    @torch.no_grad()
+    def keep_weights(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """The slack keep-weights ``w(s) ∈ (0, 1)`` of a batch (shape ``[N]``, detached); a sample with
+        ``w > 0.5`` counts as kept. Only for ``continuity='slack'``."""
+        if self.continuity != "slack":
+            raise ValueError(f"keep_weights needs continuity='slack', got {self.continuity!r}")
+        obs = tensordict.get(self.tensor_keys.observation)
+        return self.slack_network(self.model.obs_norm(obs))
+
+    def kept_fraction(self, tensordict: TensorDictBase) -> float:
+        """Share of the batch's samples the slack keeps (``w > 0.5``), as ``kept_fraction`` reports it."""
+        return float((self.keep_weights(tensordict) > 0.5).float().mean())
+
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         obs = tensordict.get(self.tensor_keys.observation)
@@ -129,13 +152,15 @@ class DynamicsLoss(LossModule):
         x = model.normalized_inputs(obs, action)
         target = model.normalized_residual(obs, nxt)
         gx = model.net(x)
-        mse = (gx - target).pow(2).mean(-1)
+        sq_error = (gx - target).pow(2)
+        mse = sq_error.mean(-1)
         out = {"mse": mse.mean().detach()}
         penalty = self.continuity
         weights = None
         if self.continuity == "slack":
+            # paper Eq. 3: the squared L2 norm of the residual error (summed over dimensions), weighted by w
             weights = self.slack_network(model.obs_norm(obs))
-            out["loss_dynamics"] = (weights * mse).mean()
+            out["loss_dynamics"] = (weights * sq_error.sum(-1)).mean()
             out["loss_slack"] = self.slack_cost * (1 - weights).mean()
             out["kept_fraction"] = (weights > 0.5).float().mean().detach()
             penalty = self.slack_penalty

@@ -1,7 +1,8 @@
 # @package _global_
 # Ant-v5. Settings of the authors' release (config ant): slack dynamics with β=1.0 (here with the paper's
 # sampling penalty on kept samples), 512x512 for 200 epochs at batch 512; BackTrack labels by one
-# backward-Euler step, ε=4; BC 200 epochs at 512; NoiseBC σ=1.0; evaluation perturbed with σ=1e-4.
+# backward-Euler step, ε=4 (a distance over the 27 observation values: Ant-v5 without its contact forces, which
+# were all zero in the paper's D4RL data); BC 200 epochs at 512; NoiseBC σ=1.0; evaluation perturbed with σ=1e-4.
 defaults:
   - override /dynamics: slack
   - override /labels: backtrack
