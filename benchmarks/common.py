@@ -7,7 +7,7 @@ import os
 import time
 from typing import Callable
 
-from ccil_rl.pipeline import environment_info
+from ccil_rl.run.aggregate import environment_info
 
 
 logging.getLogger("torchrl").setLevel(logging.WARNING)  # stdout carries the JSON only

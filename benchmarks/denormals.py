@@ -26,7 +26,8 @@ from common import case, emit  # noqa: E402
 from ccil_rl.config import register_configs  # noqa: E402
 from ccil_rl.data.buffers import DYNAMICS_KEYS, make_buffer  # noqa: E402
 from ccil_rl.data.demos import split_episodes  # noqa: E402
-from ccil_rl.pipeline import make_dynamics_training, prepare_demonstrations  # noqa: E402
+from ccil_rl.run.factories import make_dynamics_training  # noqa: E402
+from ccil_rl.run.stages import prepare_demonstrations  # noqa: E402
 from ccil_rl.tasks import get_task  # noqa: E402
 from ccil_rl.training import flush_denormals, make_offline_trainer  # noqa: E402
 

@@ -1,7 +1,8 @@
 """Cost of one dynamics training step with each continuity option, relative to plain MSE.
 
 Batch 1024, residual MLP 512×512, Adam; obs/action dims 11/3 (Hopper), 39/4 (MetaWorld), 27/8 (Ant).
-Options at their config defaults (``conf/dynamics/*.yaml``). The spectral option includes its projection.
+Options as the command line's ``dynamics=<name>`` configures them (``conf/dynamics/continuity/<name>.yaml``),
+built by the pipeline's ``make_dynamics_training``. The spectral option includes its projection.
 
 ``python benchmarks/dynamics.py [--steps 30]``
 """
@@ -12,38 +13,33 @@ import sys
 from pathlib import Path
 
 import torch
-from omegaconf import OmegaConf
+from hydra import compose, initialize_config_dir
+from omegaconf import DictConfig
 from tensordict import TensorDict
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import case, emit  # noqa: E402
 
-from ccil_rl.modules.dynamics import ResidualDynamics, make_dynamics_module  # noqa: E402
-from ccil_rl.modules.lipschitz import SpectralProjection  # noqa: E402
-from ccil_rl.modules.slack import SlackNetwork  # noqa: E402
-from ccil_rl.objectives.dynamics import DynamicsLoss  # noqa: E402
-from ccil_rl.config import DynamicsConfig  # noqa: E402
+from ccil_rl.config import register_configs  # noqa: E402
+from ccil_rl.run.factories import make_dynamics_training  # noqa: E402
 
-CONF = Path(__file__).resolve().parents[1] / "conf" / "dynamics"
+CONF = Path(__file__).resolve().parents[1] / "conf"
 
 
-def option_config(name: str) -> DynamicsConfig:
-    merged = OmegaConf.merge(OmegaConf.structured(DynamicsConfig), OmegaConf.load(CONF / f"{name}.yaml"))
-    return merged
+def option_config(name: str) -> DictConfig:
+    """The dynamics config of ``dynamics/continuity=<name>`` with a 512×512 network."""
+    register_configs()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return compose("config", overrides=[f"dynamics/continuity={name}", "dynamics.hidden=[512,512]",
+                                            "dynamics.activation=relu"]).dynamics
 
 
 def step_time(obs_dim: int, act_dim: int, option: str, steps: int, batch: int = 1024) -> float:
-    torch.manual_seed(0)
     cfg = option_config(option)
+    torch.manual_seed(0)
     td = TensorDict({"observation": torch.randn(batch, obs_dim), "action": torch.randn(batch, act_dim),
                      ("next", "observation"): torch.randn(batch, obs_dim)}, [batch])
-    model = ResidualDynamics(obs_dim, act_dim, (512, 512)).fit_normalization(td)
-    loss = DynamicsLoss(make_dynamics_module(model), continuity=cfg.continuity, lipschitz=cfg.lipschitz,
-                        penalty_weight=cfg.penalty_weight, sampling_sigma=cfg.sampling_sigma, num_samples=cfg.num_samples,
-                        power_iterations=cfg.power_iterations, penalty_fraction=cfg.penalty_fraction,
-                        slack_network=SlackNetwork(obs_dim) if cfg.continuity == "slack" else None,
-                        slack_penalty=cfg.slack_penalty)
-    projection = SpectralProjection(model.net, cfg.spectral_cap) if cfg.continuity == "spectral" else None
+    _, loss, projection = make_dynamics_training(td, cfg)
     optim = torch.optim.Adam(loss.parameters(), 1e-3)
     import time
 

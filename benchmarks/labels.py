@@ -26,6 +26,7 @@ from ccil_rl.data.buffers import DYNAMICS_KEYS, make_buffer  # noqa: E402
 from ccil_rl.data.demos import from_trajectories  # noqa: E402
 from ccil_rl.labels.labeler import CorrectiveLabeler  # noqa: E402
 from ccil_rl.modules.dynamics import ResidualDynamics, make_dynamics_module  # noqa: E402
+from ccil_rl.objectives.continuity import SamplingPenalty  # noqa: E402
 from ccil_rl.objectives.dynamics import DynamicsLoss  # noqa: E402
 from ccil_rl.training import make_offline_trainer  # noqa: E402
 
@@ -76,7 +77,7 @@ def main() -> None:
     torch.manual_seed(0)
     data = hopper_like_transitions(args.transitions)
     model = ResidualDynamics(11, 3, (512, 512)).fit_normalization(data)
-    loss = DynamicsLoss(make_dynamics_module(model), continuity="sampling")
+    loss = DynamicsLoss(make_dynamics_module(model), continuity=SamplingPenalty(num_samples=5))
     make_offline_trainer(loss, make_buffer(data, keys=DYNAMICS_KEYS), optim_steps=args.train_steps,
                          batch_size=512, progress_bar=False).train()
     model.eval().requires_grad_(False)

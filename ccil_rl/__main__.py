@@ -19,7 +19,8 @@ from omegaconf import DictConfig
 from ccil_rl.config import register_configs
 from ccil_rl.errors import CCILError
 from ccil_rl.artifacts import write_json
-from ccil_rl.pipeline import format_table, run
+from ccil_rl.run.aggregate import format_table
+from ccil_rl.run import run
 from ccil_rl.sweep import FAILED_FILE
 
 

@@ -2,6 +2,10 @@
 
 The schema rejects unknown keys and wrongly typed values when Hydra composes the config; the
 :func:`validate_config` checks ranges and choices and raises a one-line :class:`ConfigError`.
+
+``dynamics.continuity`` is the node of one continuity option (:mod:`ccil_rl.objectives.continuity`): the
+``dynamics/continuity`` group picks it, :func:`register_configs` stores each registered option's fields and
+defaults for its YAML, and :func:`validate_config` checks it with the option's own ``validate``.
 """
 from __future__ import annotations
 
@@ -9,14 +13,14 @@ from dataclasses import dataclass, field
 from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING
+from omegaconf import MISSING, DictConfig, OmegaConf
 
 from ccil_rl.errors import ConfigError
+from ccil_rl.methods import METHOD_NAMES as METHODS
 from ccil_rl.labels.labeler import INITS as LABEL_INITS, MODES, SOLVERS
-from ccil_rl.objectives.dynamics import CONTINUITY_OPTIONS
+from ccil_rl.objectives.continuity import CONTINUITY, NoContinuity, continuity_node, make_continuity, unflatten_dynamics
 from ccil_rl.transforms import NOISE_MODES
 
-METHODS = ("bc", "noisebc", "ccil")
 ACTIVATIONS = ("relu", "tanh", "elu")
 EPOCHS_OVER = ("training_set", "expert_data")
 DATA_SOURCES = ("expert", "npz", "d4rl_paper", "release_pickle", "minari", "d4rl")
@@ -52,18 +56,12 @@ class DynamicsSelectionConfig:
 
 @dataclass
 class DynamicsConfig:
-    continuity: str = "none"
+    # the continuity option's node: name and its settings (conf/dynamics/continuity/<name>.yaml; the fields and
+    # defaults of its class in ccil_rl.objectives.continuity). Untyped here, so that a task's settings for its
+    # own option may sit beside another option chosen on the command line (validate_config drops them).
+    continuity: Any = field(default_factory=lambda: continuity_node(NoContinuity()))
     hidden: list[int] = field(default_factory=lambda: [512, 512])
     activation: str = "relu"
-    lipschitz: float = 2.0  # L of the penalties
-    penalty_weight: float = 1e-3  # λ of the penalties
-    sampling_sigma: float = 3e-4  # σ of the sampling penalty
-    num_samples: int = 1  # perturbations per data point (the release uses 5; 1 is unbiased at a fifth of the cost)
-    power_iterations: int = 2
-    penalty_fraction: float = 1.0  # share of each batch the penalty is evaluated on
-    spectral_cap: float = 2.0  # per-layer cap of the spectral option
-    slack_cost: float = 0.1  # β of the slack option
-    slack_penalty: str = "sampling"
     epochs: float = 100
     batch_size: int = 512
     lr: float = 1e-3
@@ -163,8 +161,25 @@ class Config:
 
 
 def register_configs() -> None:
-    """Register the schema as ``ccil_schema`` in Hydra's ConfigStore."""
-    ConfigStore.instance().store(name="ccil_schema", node=Config)
+    """Register the schema as ``ccil_schema`` in Hydra's ConfigStore, and each registered continuity option's
+    node (its name, fields and defaults) as ``continuity_defaults/<name>``, which its YAML
+    ``conf/dynamics/continuity/<name>.yaml`` starts from."""
+    store = ConfigStore.instance()
+    store.store(name="ccil_schema", node=Config)
+    for name, option in CONTINUITY.items():
+        store.store(group="continuity_defaults", name=name, node=continuity_node(option()))
+
+
+def config_from_record(config: Any) -> DictConfig:
+    """The config a ``results.json`` (``"config"``) or a run directory (``.hydra/config.yaml``) recorded, over the
+    schema's defaults, its continuity node as :func:`validate_config` leaves it; a dynamics config recorded before
+    continuity options were nodes (flat fields) is read into the node layout."""
+    container = OmegaConf.to_container(config, resolve=True) if isinstance(config, DictConfig) else dict(config)
+    if "dynamics" in container:
+        container["dynamics"] = unflatten_dynamics(container["dynamics"])
+    cfg = OmegaConf.merge(OmegaConf.structured(Config), container)
+    cfg.dynamics.continuity = continuity_node(make_continuity(cfg.dynamics.continuity))
+    return cfg
 
 
 def _check(condition: bool, field_name: str, expected: str, value: Any) -> None:
@@ -173,7 +188,11 @@ def _check(condition: bool, field_name: str, expected: str, value: Any) -> None:
 
 
 def validate_config(cfg: Any) -> None:
-    """Range and choice checks that a type schema cannot express; raises :class:`ConfigError`."""
+    """Range and choice checks that a type schema cannot express; raises :class:`ConfigError`.
+
+    ``dynamics.continuity`` is checked by its option (:func:`~ccil_rl.objectives.continuity.make_continuity`) and
+    set to that option's node: settings the node carries for other options (a task's, for its own option) go.
+    """
     d, lab, pol, nb, bud = cfg.dynamics, cfg.labels, cfg.policy, cfg.noisebc, cfg.budget
     _check(cfg.data.source in DATA_SOURCES, "data.source", f"one of {DATA_SOURCES}", cfg.data.source)
     _check(cfg.data.source not in ("npz", "release_pickle") or bool(cfg.data.path), "data.path",
@@ -181,20 +200,16 @@ def validate_config(cfg: Any) -> None:
     _check(cfg.data.source not in ("minari", "d4rl") or bool(cfg.data.dataset_id), "data.dataset_id",
            f"a dataset name with data.source={cfg.data.source}", cfg.data.dataset_id)
     _check(0 <= cfg.data.validation_fraction < 1, "data.validation_fraction", "a value in [0, 1)", cfg.data.validation_fraction)
-    _check(d.continuity in CONTINUITY_OPTIONS, "dynamics.continuity", f"one of {CONTINUITY_OPTIONS}", d.continuity)
+    d.continuity = continuity_node(make_continuity(d.continuity, "dynamics.continuity"))
     _check(d.activation in ACTIVATIONS, "dynamics.activation", f"one of {ACTIVATIONS}", d.activation)
     _check(pol.activation in ACTIVATIONS, "policy.activation", f"one of {ACTIVATIONS}", pol.activation)
-    _check(0 < d.penalty_fraction <= 1, "dynamics.penalty_fraction", "a value in (0, 1]", d.penalty_fraction)
-    _check(d.slack_penalty in ("sampling", "jacobian", "none"), "dynamics.slack_penalty", "sampling, jacobian or none", d.slack_penalty)
     for name, value in (("dynamics.hidden", d.hidden), ("policy.hidden", pol.hidden)):
         _check(len(value) > 0 and all(h > 0 for h in value), name, "a non-empty list of positive layer sizes", list(value))
     for name, value in (
-        ("dynamics.lipschitz", d.lipschitz), ("dynamics.spectral_cap", d.spectral_cap),
-        ("dynamics.sampling_sigma", d.sampling_sigma), ("dynamics.lr", d.lr), ("policy.lr", pol.lr),
+        ("dynamics.lr", d.lr), ("policy.lr", pol.lr),
     ):
         _check(value > 0, name, "a positive number", value)
     for name, value in (
-        ("dynamics.penalty_weight", d.penalty_weight), ("dynamics.slack_cost", d.slack_cost),
         ("dynamics.weight_decay", d.weight_decay), ("dynamics.epochs", d.epochs), ("policy.epochs", pol.epochs),
         ("policy.obs_std_eps", pol.obs_std_eps),
         ("labels.action_noise", lab.action_noise), ("noisebc.sigma", nb.sigma),
@@ -202,7 +217,7 @@ def validate_config(cfg: Any) -> None:
     ):
         _check(value >= 0, name, "a non-negative number", value)
     for name, value in (
-        ("dynamics.batch_size", d.batch_size), ("policy.batch_size", pol.batch_size), ("dynamics.num_samples", d.num_samples),
+        ("dynamics.batch_size", d.batch_size), ("policy.batch_size", pol.batch_size),
         ("labels.num_draws", lab.num_draws), ("labels.max_iterations", lab.max_iterations),
         ("budget.eval_episodes", bud.eval_episodes),
     ):

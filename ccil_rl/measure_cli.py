@@ -1,6 +1,6 @@
-"""The command line the measurement scripts in ``scripts/`` share: measure a finished run directory (``RUN_DIR``)
-or print earlier records (``--show FILE...``), merge the record into ``--out`` per seed, and report what a run
-directory lacks, or a record that does not merge, as a one-line error."""
+"""The command line the run-measuring kinds of ``python -m ccil_rl.diagnose`` (:mod:`ccil_rl.diagnose`) share:
+measure a finished run directory (``RUN_DIR``) or print earlier records (``--show FILE...``), merge the record into
+``--out`` per seed, and report what a run directory lacks, or a record that does not merge, as a one-line error."""
 from __future__ import annotations
 
 import argparse
@@ -12,16 +12,14 @@ from ccil_rl.artifacts import merge_seed_record, read_json
 from ccil_rl.errors import SavedRunError
 
 
-def measurement_parser(description: str, *, show: bool = True) -> argparse.ArgumentParser:
-    """A parser with ``RUN_DIR``, ``--out`` and, with ``show``, ``--show FILE...`` (then ``RUN_DIR`` is optional)."""
-    parser = argparse.ArgumentParser(description=description)
+def add_measurement_arguments(parser: argparse.ArgumentParser, *, show: bool = True) -> None:
+    """Add ``RUN_DIR``, ``--out`` and, with ``show``, ``--show FILE...`` (then ``RUN_DIR`` is optional)."""
     parser.add_argument("run_dir", type=Path, nargs="?" if show else None, help="a finished run directory to measure")
     if show:
         parser.add_argument("--show", type=Path, nargs="+", default=None, metavar="FILE",
                             help="print the tables of earlier records instead of measuring")
     parser.add_argument("--out", type=Path, default=None,
                         help="JSON file for the per-seed figures; an existing one keeps its other seeds")
-    return parser
 
 
 def run_measurement(args: argparse.Namespace, measure: Callable[[argparse.Namespace], dict],

@@ -22,7 +22,7 @@ from torch import nn
 
 from ccil_rl.evaluation import evaluate_policy
 from ccil_rl.artifacts import file_lock, read_json, write_json
-from ccil_rl.pipeline import episode_steps
+from ccil_rl.run.stages import episode_steps
 from ccil_rl.tasks import get_task
 
 

@@ -1,9 +1,9 @@
 """Reading a finished run directory back: its config, task and demonstrations, the models and policies it saved,
 and the labels its saved dynamics models regenerate (checked against the ones the run recorded).
 
-The scripts that measure a run after the fact (``scripts/label_reach.py``, ``label_geometry.py``,
-``policy_sensitivity.py``, ``robustness_of_run.py``) build on these; everything a run directory lacks or
-contradicts is a :class:`~ccil_rl.errors.SavedRunError` with a one-line message.
+The diagnostics that measure a run after the fact (``python -m ccil_rl.diagnose``: ``label_reach``,
+``label_geometry``, ``drift_onset``, ``policy_sensitivity``, ``robustness``) build on these; everything a run
+directory lacks or contradicts is a :class:`~ccil_rl.errors.SavedRunError` with a one-line message.
 """
 from __future__ import annotations
 
@@ -17,11 +17,13 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 from torchrl.modules import Actor
 
-from ccil_rl.config import Config
+from ccil_rl.config import config_from_record
 from ccil_rl.data.demos import load_demonstrations
 from ccil_rl.errors import SavedRunError
 from ccil_rl.modules.dynamics import ResidualDynamics
-from ccil_rl.pipeline import generate_labels, make_policy, run_key
+from ccil_rl.run.stages import generate_labels
+from ccil_rl.run.factories import make_policy
+from ccil_rl.run.cache import run_key
 from ccil_rl.tasks import TaskSpec, get_task
 
 
@@ -34,7 +36,7 @@ def load_run_directory(run_dir: Path, *, learned_dynamics: bool = False) -> tupl
         raise SavedRunError(f"{config_file} not found: RUN_DIR must be a ccil_rl run directory")
     if not demos_file.exists():
         raise SavedRunError(f"{demos_file} not found: the run directory has not saved its demonstrations yet")
-    cfg = OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.load(config_file))
+    cfg = config_from_record(OmegaConf.load(config_file))
     if learned_dynamics and cfg.labels.dynamics != "learned":
         raise SavedRunError(f"the run's labels use labels.dynamics={cfg.labels.dynamics}, not a saved model")
     return cfg, get_task(cfg.task.name), load_demonstrations(demos_file)

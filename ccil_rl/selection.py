@@ -13,12 +13,14 @@ rank by the measured L, because a soft penalty does not guarantee its target.
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 from typing import Callable
 
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 
 from ccil_rl.modules.dynamics import ResidualDynamics
+from ccil_rl.objectives.continuity import NoContinuity, SamplingPenalty, continuity_node, make_continuity
 
 
 def error_bound(label_mode: str, epsilon: float, lipschitz: float, c_norm: float) -> float:
@@ -31,17 +33,24 @@ def error_bound(label_mode: str, epsilon: float, lipschitz: float, c_norm: float
 
 
 def candidate_configs(dcfg: DictConfig) -> list[tuple[dict, DictConfig]]:
-    """``(description, dynamics config)`` of every candidate of ``dcfg.selection``."""
+    """``(description, dynamics config)`` of every candidate of ``dcfg.selection``: the unconstrained model and the
+    :class:`SamplingPenalty` grid (its other settings those of ``dcfg.continuity`` if that is a sampling
+    penalty, else the defaults). The descriptions keep the flat names ``continuity, lipschitz, penalty_weight,
+    sampling_sigma`` of the records of ``results.json``'s ``dynamics_selection``."""
     scfg = dcfg.selection
     base = OmegaConf.to_container(dcfg, resolve=True)
     base.pop("selection")
+    current = make_continuity(base["continuity"])
+    sampling = current if isinstance(current, SamplingPenalty) else SamplingPenalty()
     candidates = []
     if scfg.include_unconstrained:
-        candidates.append(({"continuity": "none"}, OmegaConf.create({**base, "continuity": "none"})))
+        candidates.append(({"continuity": "none"},
+                           OmegaConf.create({**base, "continuity": continuity_node(NoContinuity())})))
     for lip, weight, sigma in itertools.product(scfg.lipschitz, scfg.penalty_weight, scfg.sampling_sigma):
         params = {"continuity": "sampling", "lipschitz": float(lip), "penalty_weight": float(weight),
                   "sampling_sigma": float(sigma)}
-        candidates.append((params, OmegaConf.create({**base, **params})))
+        option = replace(sampling, lipschitz=float(lip), weight=float(weight), sigma=float(sigma))
+        candidates.append((params, OmegaConf.create({**base, "continuity": continuity_node(option)})))
     return candidates
 
 

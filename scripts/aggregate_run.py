@@ -16,7 +16,7 @@ from omegaconf import OmegaConf
 
 from ccil_rl.data.demos import load_demonstrations
 from ccil_rl.artifacts import write_json
-from ccil_rl.pipeline import aggregate, format_table, gathered_timings
+from ccil_rl.run.aggregate import aggregate, format_table, gathered_timings
 from ccil_rl.tasks import get_task
 
 

@@ -20,7 +20,8 @@ from omegaconf import OmegaConf
 from ccil_rl.artifacts import write_json
 from ccil_rl.config import register_configs
 from ccil_rl.data.demos import split_episodes
-from ccil_rl.pipeline import cached_demonstrations, environment_info, train_dynamics
+from ccil_rl.run.stages import cached_demonstrations, train_dynamics
+from ccil_rl.run.aggregate import environment_info
 from ccil_rl.selection import select_dynamics
 from ccil_rl.tasks import get_task
 

@@ -9,7 +9,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from ccil_rl.config import register_configs
 from ccil_rl.errors import CCILError
-from ccil_rl.pipeline import run
+from ccil_rl.run import run
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = ["task=pendulum_cont", "budget=smoke", "seeds=[0]", "progress=false", "logger.backend=none"]

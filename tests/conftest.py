@@ -1,11 +1,9 @@
 """Shared fixtures: tiny linear systems, small expert demonstration sets, the repository root."""
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 from pathlib import Path
-from types import ModuleType
 
 import pytest
 import torch
@@ -17,14 +15,6 @@ torch.set_num_threads(1)
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 D4RL_HOPPER = Path("/work/shared/data/d4rl/hopper-expert-v2_25.npz")
-
-
-def load_script(name: str) -> ModuleType:
-    """``scripts/<name>.py`` imported as a module, to test its functions directly."""
-    spec = importlib.util.spec_from_file_location(name, REPO_ROOT / "scripts" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.fixture(scope="session")

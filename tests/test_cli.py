@@ -129,14 +129,14 @@ def test_smoke_pendulum_disc_one_seed(tmp_path):
     """The discontinuous task (slack dynamics) end to end; one seed keeps the default suite short."""
     run = _smoke("pendulum_disc", tmp_path / "disc", "seeds=[0]")
     check_results(run["results"], "pendulum_disc", [0], SMOKE_EPISODES)
-    assert run["results"]["config"]["dynamics"]["continuity"] == "slack"
+    assert run["results"]["config"]["dynamics"]["continuity"]["name"] == "slack"
 
 
 @pytest.mark.slow
 def test_smoke_pendulum_disc(tmp_path):
     run = _smoke("pendulum_disc", tmp_path / "disc")
     check_results(run["results"], "pendulum_disc", SMOKE_SEEDS, SMOKE_EPISODES)
-    assert run["results"]["config"]["dynamics"]["continuity"] == "slack"
+    assert run["results"]["config"]["dynamics"]["continuity"]["name"] == "slack"
 
 
 def test_resume_reuses_finished_seeds(smoke_cont):
@@ -260,16 +260,16 @@ TINY = ["budget=smoke", "method=bc", "seeds=[0]", "budget.eval_episodes=2", "bud
 
 
 def test_resume_notices_a_changed_demonstration_file(tmp_path):
-    from ccil_rl import pipeline
+    from ccil_rl.run import run
 
     task = get_task("pendulum_cont")
     path = tmp_path / "user.npz"
     save_demonstrations(collect_demonstrations(task.make_env(2, 0), task.make_expert(), 2, 50), path)
     cfg = compose_cfg(*TINY, "data.source=npz", f"data.path={path}")
-    first = pipeline.run(cfg, tmp_path / "run")
+    first = run(cfg, tmp_path / "run")
     save_demonstrations(collect_demonstrations(task.make_env(3, 5), task.make_expert(), 3, 80), path)
-    second = pipeline.run(cfg, tmp_path / "run")
-    fresh = pipeline.run(cfg, tmp_path / "fresh")
+    second = run(cfg, tmp_path / "run")
+    fresh = run(cfg, tmp_path / "fresh")
     assert second["demonstrations"] == fresh["demonstrations"] != first["demonstrations"]
     assert second["methods"] == fresh["methods"]
 
@@ -277,19 +277,19 @@ def test_resume_notices_a_changed_demonstration_file(tmp_path):
 def test_missing_logger_backend_is_a_user_error(tmp_path):
     import importlib.util
 
-    from ccil_rl import pipeline
+    from ccil_rl.run import run
     from ccil_rl.errors import CCILError
 
     if importlib.util.find_spec("tensorboard") is not None:
         pytest.skip("tensorboard is installed here")
     cfg = compose_cfg(*TINY[:-1], "logger.backend=tensorboard")
     with pytest.raises(CCILError, match="logger.backend"):
-        pipeline.run(cfg, tmp_path / "run")
+        run(cfg, tmp_path / "run")
 
 
 def test_validation_split_always_leaves_training_data(tmp_path):
-    from ccil_rl import pipeline
+    from ccil_rl.run import run
 
     cfg = compose_cfg("budget=smoke", "method=ccil", "seeds=[0]", "progress=false", "logger.backend=none", "data.validation_fraction=0.9")
-    result = pipeline.run(cfg, tmp_path / "run")
+    result = run(cfg, tmp_path / "run")
     assert result["dynamics"][0]["optim_steps"] > 0

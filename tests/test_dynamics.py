@@ -17,7 +17,15 @@ from ccil_rl.modules.lipschitz import (
     power_iteration_norm,
 )
 from ccil_rl.modules.slack import SlackNetwork
-from ccil_rl.objectives.dynamics import CONTINUITY_OPTIONS, DynamicsLoss
+from ccil_rl.objectives.continuity import (
+    CONTINUITY,
+    JacobianPenalty,
+    NoContinuity,
+    SamplingPenalty,
+    Slack,
+    SpectralCap,
+)
+from ccil_rl.objectives.dynamics import DynamicsLoss
 
 from conftest import make_transitions
 
@@ -30,12 +38,21 @@ OPTIONS = [
     ("slack", "jacobian"),
 ]
 OPTION_IDS = ["none", "spectral", "sampling", "jacobian", "slack-sampling", "slack-jacobian"]
+# the settings DynamicsLoss used by default before options were objects (5 perturbations per point)
+PENALTIES = {"sampling": lambda **kw: SamplingPenalty(num_samples=5, **kw), "jacobian": JacobianPenalty}
+
+
+def _option(continuity, slack_penalty=None, **kwargs):
+    if continuity == "slack":
+        return Slack(penalty=PENALTIES[slack_penalty](**kwargs))
+    if continuity in PENALTIES:
+        return PENALTIES[continuity](**kwargs)
+    return {"none": NoContinuity, "spectral": SpectralCap}[continuity](**kwargs)
 
 
 def _loss(model, continuity, slack_penalty=None, **kwargs):
-    slack = SlackNetwork(model.obs_dim) if continuity == "slack" else None
-    extra = {"slack_penalty": slack_penalty} if slack_penalty else {}
-    return DynamicsLoss(make_dynamics_module(model), continuity=continuity, slack_network=slack, **extra, **kwargs), slack
+    loss = DynamicsLoss(make_dynamics_module(model), continuity=_option(continuity, slack_penalty, **kwargs))
+    return loss, loss.continuity_network
 
 
 def _total(out):
@@ -81,7 +98,7 @@ def test_residual_dynamics_learns_data_with_large_offsets_and_scales():
     td = TensorDict({"observation": obs, "action": act, "next": {"observation": obs + residual}}, [n])
     torch.manual_seed(0)
     model = ResidualDynamics(3, 1, hidden=(64, 64)).fit_normalization(td)
-    loss = DynamicsLoss(make_dynamics_module(model), continuity="none")
+    loss = DynamicsLoss(make_dynamics_module(model))
     opt = torch.optim.Adam(loss.parameters(), lr=3e-3)
     for _ in range(300):
         batch = td[torch.randint(0, n, (128,))]
@@ -157,7 +174,7 @@ def test_dynamics_loss_training_reduces_mse(continuity, slack_penalty):
     torch.manual_seed(0)
     model = ResidualDynamics(3, 1, hidden=(32, 32)).fit_normalization(td)
     loss, _ = _loss(model, continuity, slack_penalty)
-    projection = SpectralProjection(model.net, cap=2.0) if continuity == "spectral" else None
+    projection = loss.continuity.projection(model)  # the spectral option's, None for the others
     opt = torch.optim.Adam(loss.parameters(), lr=3e-3)
     with torch.no_grad():
         before = float(loss(td)["mse"])
@@ -182,26 +199,39 @@ def test_lipschitz_penalty_zero_within_L_and_positive_for_tiny_L(penalty):
         for layer in linear_layers(model.net):
             layer.weight.mul_(0.2)
     assert model.network_lipschitz_bound() < 0.5  # globally far below L = 2
-    within = DynamicsLoss(make_dynamics_module(model), continuity=penalty, lipschitz=2.0, penalty_weight=1.0)(td).detach()
+    within = _loss(model, penalty, lipschitz=2.0, weight=1.0)[0](td).detach()
     assert float(within["loss_lipschitz"]) == 0.0 and float(within["lipschitz_violation"]) == 0.0
-    tiny = DynamicsLoss(make_dynamics_module(model), continuity=penalty, lipschitz=1e-6, penalty_weight=1.0)(td).detach()
+    tiny = _loss(model, penalty, lipschitz=1e-6, weight=1.0)[0](td).detach()
     assert float(tiny["loss_lipschitz"]) > 0.0
     # the violation is about the local Jacobian norm, which is positive and below the global bound
     assert 0.0 < float(tiny["lipschitz_violation"]) <= model.network_lipschitz_bound() + 1e-6
     # and the same with the slack weighting
-    slack_loss, _ = _loss(model, "slack", penalty, lipschitz=1e-6, penalty_weight=1.0)
+    slack_loss, _ = _loss(model, "slack", penalty, lipschitz=1e-6, weight=1.0)
     assert float(slack_loss(td)["loss_lipschitz"].detach()) > 0.0
 
 
 def test_dynamics_loss_rejects_bad_options():
+    from ccil_rl.errors import ConfigError
+
     model = ResidualDynamics(3, 1, hidden=(8,))
-    with pytest.raises(ValueError, match="continuity"):
+    with pytest.raises(TypeError, match="continuity"):
         DynamicsLoss(make_dynamics_module(model), continuity="smooth")
-    with pytest.raises(ValueError, match="slack_network"):
-        DynamicsLoss(make_dynamics_module(model), continuity="slack")
-    with pytest.raises(ValueError, match="slack_penalty"):
-        DynamicsLoss(make_dynamics_module(model), continuity="slack", slack_network=SlackNetwork(3), slack_penalty="l2")
-    assert set(CONTINUITY_OPTIONS) == {"none", "spectral", "sampling", "jacobian", "slack"}
+    with pytest.raises(ConfigError, match=r"^dynamics\.continuity\.penalty\.name: expected a per-sample Lipschitz penalty"):
+        DynamicsLoss(make_dynamics_module(model), continuity=Slack(penalty=SpectralCap()))
+    with pytest.raises(ConfigError, match=r"^dynamics\.continuity\.fraction: expected a value in \(0, 1\], got 1\.5$"):
+        DynamicsLoss(make_dynamics_module(model), continuity=SamplingPenalty(fraction=1.5))
+    with pytest.raises(ValueError, match="trains no network"):
+        DynamicsLoss(make_dynamics_module(model), continuity=SpectralCap(), network=SlackNetwork(3))
+    assert set(CONTINUITY) == {"none", "spectral", "sampling", "jacobian", "slack"}
+
+
+def test_the_slack_option_makes_its_network_unless_given_one():
+    model = ResidualDynamics(3, 1, hidden=(8,))
+    made = DynamicsLoss(make_dynamics_module(model), continuity=Slack())
+    assert isinstance(made.continuity_network, SlackNetwork)
+    given = SlackNetwork(3, hidden=(4,))
+    assert DynamicsLoss(make_dynamics_module(model), continuity=Slack(), network=given).continuity_network is given
+    assert DynamicsLoss(make_dynamics_module(model), continuity=SamplingPenalty()).continuity_network is None
 
 
 def test_slack_weights_start_by_keeping_everything():
@@ -245,9 +275,10 @@ def test_spectral_projection_during_training_keeps_norms_near_the_cap():
     td = make_transitions(256)
     torch.manual_seed(0)
     model = ResidualDynamics(3, 1, hidden=(32, 32)).fit_normalization(td)
-    loss = DynamicsLoss(make_dynamics_module(model), continuity="spectral")
     cap = 0.8  # below what the data ask for, so the projection is active
-    projection = SpectralProjection(model.net, cap)
+    loss = DynamicsLoss(make_dynamics_module(model), continuity=SpectralCap(cap))
+    projection = loss.continuity.projection(model)
+    assert isinstance(projection, SpectralProjection) and projection.cap == cap
     opt = torch.optim.Adam(loss.parameters(), lr=1e-2)
     for _ in range(100):
         out = loss(td)

@@ -1,4 +1,4 @@
-"""scripts/label_geometry.py: exact figures on hand-placed labels, and a run directory end to end."""
+"""python -m ccil_rl.diagnose label_geometry: exact figures on hand-placed labels, and a run directory end to end."""
 from __future__ import annotations
 
 import json
@@ -10,13 +10,13 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from conftest import REPO_ROOT, load_script
+from ccil_rl.diagnose import label_geometry
+from conftest import REPO_ROOT
 
-SCRIPT = REPO_ROOT / "scripts" / "label_geometry.py"
+COMMAND = [sys.executable, "-m", "ccil_rl.diagnose", "label_geometry"]
 
 
 def test_a_label_next_to_the_previous_expert_state_is_found_with_its_slope():
-    script = load_script("label_geometry")
     # one episode moving along x with actions 0, 1, 2, 3, and a second episode far away
     states = torch.tensor([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [50.0, 50.0], [51.0, 50.0]])
     actions = torch.tensor([[0.0], [1.0], [2.0], [3.0], [0.0], [0.0]])
@@ -25,7 +25,7 @@ def test_a_label_next_to_the_previous_expert_state_is_found_with_its_slope():
     source = torch.tensor([1, 2, 3, 4])
     labels = TensorDict({"observation": states[source] - torch.tensor([0.8, 0.0]), "action": actions[source],
                          "source_index": source, "accepted": torch.tensor([True, True, True, False])}, [4])
-    figures = script.geometry(labels, demos, 10, torch.Generator().manual_seed(0))
+    figures = label_geometry.geometry(labels, demos, 10, torch.Generator().manual_seed(0))
     assert figures["labels"] == 3 and figures["nearest_is_previous_fraction"] == 1.0
     assert figures["distance_to_source_p50"] == pytest.approx(0.8)
     assert figures["distance_to_nearest_other_p50"] == pytest.approx(0.2)
@@ -37,7 +37,7 @@ def test_a_run_directory_gives_figures_per_seed_and_merges(tmp_path, pendulum_sm
     run_dir = tmp_path / "run"
     shutil.copytree(pendulum_smoke_run, run_dir)  # its seed file is changed below
     out = tmp_path / "geometry.json"
-    command = [sys.executable, str(SCRIPT), str(run_dir), "--labels", "200", "--out", str(out)]
+    command = [*COMMAND, str(run_dir), "--labels", "200", "--out", str(out)]
     proc = subprocess.run(command, capture_output=True, text=True, cwd=REPO_ROOT)
     assert proc.returncode == 0, proc.stderr[-3000:]
     record = json.loads(out.read_text())
@@ -64,6 +64,6 @@ def test_a_run_directory_gives_figures_per_seed_and_merges(tmp_path, pendulum_sm
 
 
 def test_a_directory_that_is_not_a_run_is_refused_in_one_line(tmp_path):
-    proc = subprocess.run([sys.executable, str(SCRIPT), str(tmp_path)], capture_output=True, text=True, cwd=REPO_ROOT)
+    proc = subprocess.run([*COMMAND, str(tmp_path)], capture_output=True, text=True, cwd=REPO_ROOT)
     assert proc.returncode != 0
     assert proc.stderr.strip() == f"error: {tmp_path / '.hydra' / 'config.yaml'} not found: RUN_DIR must be a ccil_rl run directory"

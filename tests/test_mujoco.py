@@ -17,7 +17,7 @@ from ccil_rl.datasets import PAPER_DATA, paper_data_path
 from ccil_rl.envs.mujoco import MujocoOracle, make_gym_env, make_mujoco_env
 from ccil_rl.errors import ConfigError, DataError
 from ccil_rl.experts import sac
-from ccil_rl.pipeline import prepare_demonstrations
+from ccil_rl.run.stages import prepare_demonstrations
 from ccil_rl.tasks import get_task
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -219,7 +219,7 @@ def test_the_oracle_reproduces_the_simulators_next_observation(task):
 
 def test_labels_of_a_mujoco_task_get_oracle_errors_from_the_simulator():
     from ccil_rl.modules.dynamics import ResidualDynamics
-    from ccil_rl.pipeline import generate_labels
+    from ccil_rl.run.stages import generate_labels
 
     task = get_task("hopper")
     demos = load_demonstrations(paper_data_path("hopper"))[:300]
@@ -236,7 +236,7 @@ def test_mujoco_labels_get_a_certificate_from_finite_differences_of_the_simulato
     """With no gradients through MuJoCo, the truth's local Lipschitz figures come from central differences of
     the simulator; every determined label gets a finite bound and the clipped rows are counted apart."""
     from ccil_rl.modules.dynamics import ResidualDynamics
-    from ccil_rl.pipeline import generate_labels
+    from ccil_rl.run.stages import generate_labels
     from ccil_rl.robustness import label_certificates
 
     task = get_task("hopper")

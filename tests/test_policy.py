@@ -11,7 +11,8 @@ from torchrl.objectives import BCLoss
 
 from ccil_rl.data.buffers import make_buffer
 from ccil_rl.modules.policy import make_bc_policy
-from ccil_rl.pipeline import policy_steps, policy_training_set, prepare_demonstrations, train_policy
+from ccil_rl.methods import METHODS, training_set
+from ccil_rl.run.stages import policy_steps, prepare_demonstrations, train_policy
 from ccil_rl.tasks import get_task
 from ccil_rl.training import make_offline_trainer
 from test_cli import compose_cfg
@@ -110,8 +111,8 @@ def test_ccil_policy_standardises_and_scales_on_expert_plus_accepted_labels(pend
 def test_ccil_trains_epochs_over_its_own_training_set_and_equal_steps_is_an_option(pendulum_setup):
     cfg, task, demos, labels = pendulum_setup
     n_expert, n_labels = demos.shape[0], int(labels["accepted"].sum())
-    _, _, _, union = policy_training_set("ccil", demos, labels, None)
-    _, _, weights, balanced = policy_training_set("ccil", demos, labels, 0.5)
+    _, _, union = training_set(METHODS["ccil"], demos, labels, None)
+    _, weights, balanced = training_set(METHODS["ccil"], demos, labels, 0.5)
     assert union == n_expert + n_labels and balanced == 2 * n_expert
     torch.testing.assert_close(weights.sum(), torch.tensor(1.0))
     pcfg = cfg.policy.copy()

@@ -5,12 +5,16 @@ import copy
 import hashlib
 import json
 import shutil
+import types
+import typing
 from pathlib import Path
 
 import pytest
 
-from ccil_rl import report
+from ccil_rl import report, schema
+from ccil_rl.diagnose.records import LABEL_GEOMETRY, LABEL_REACH, POLICY_SENSITIVITY
 from ccil_rl.references import UniformActions
+from ccil_rl.report.names import pct
 
 from conftest import REPO_ROOT
 
@@ -173,7 +177,7 @@ def test_robustness_rows_say_which_data_the_policies_learned_from(workspace):
     rows = [line for line in lines if line.startswith("| pendulum_cont |")]
     assert [row.split(" | ")[1:3] for row in rows] == [["our expert", m] for m in ("BC", "NoiseBC", "CCIL")] + [
         ["paper's D4RL", m] for m in ("BC", "NoiseBC", "CCIL")]
-    assert rows[2].endswith(f"| {report._pct(ours['labels']['certificate_within_bound_fraction'])} |")
+    assert rows[2].endswith(f"| {pct(ours['labels']['certificate_within_bound_fraction'])} |")
 
 
 def test_bound_selection_gets_a_table_and_a_plot(workspace):
@@ -207,10 +211,10 @@ def test_sensitivity_records_get_one_row_per_method_with_means_over_seeds(tmp_pa
         for seed in (1, 2)}}
     (tmp_path / "sensitivity").mkdir()
     (tmp_path / "sensitivity" / "metaworld_push.json").write_text(json.dumps(record))
-    lines = report.sensitivity_table(tmp_path)
+    lines = POLICY_SENSITIVITY.table(tmp_path)
     assert lines[-2:] == ["| metaworld_push | our expert | 2 | BC | 15 | 0.01 / 0.1 | 0.15 / 1.5 |",
                           "| metaworld_push | our expert | 2 | CCIL | 30 | 0.01 / 0.1 | 0.15 / 1.5 |"]  # no NoiseBC row: none measured
-    assert report.sensitivity_table(tmp_path / "nothing") == []
+    assert POLICY_SENSITIVITY.table(tmp_path / "nothing") == []
 
 
 def test_label_geometry_records_get_one_row_with_means_over_seeds(tmp_path):
@@ -221,10 +225,10 @@ def test_label_geometry_records_get_one_row_with_means_over_seeds(tmp_path):
               "per_seed": {"1": figures, "2": {**figures, "nearest_is_previous_fraction": 0.8, "label_slope_p90": 40.0}}}
     (tmp_path / "label_geometry").mkdir()
     (tmp_path / "label_geometry" / "walker2d-d4rl_paper.json").write_text(json.dumps(record))
-    lines = report.label_geometry_table(tmp_path)
+    lines = LABEL_GEOMETRY.table(tmp_path)
     assert lines[-1] == "| walker2d | paper's D4RL | 2 | backtrack, 100 per seed | 85% | 0.004 / 0.003 | 10 / 35 | 5 / 15 |"
-    assert lines[-3] == report.LABEL_GEOMETRY_HEADER[0]
-    assert report.label_geometry_table(tmp_path / "nothing") == []
+    assert lines[-3] == LABEL_GEOMETRY.lines(record)[0]  # the header the kind prints
+    assert LABEL_GEOMETRY.table(tmp_path / "nothing") == []
 
 
 def test_label_reach_records_get_one_row_per_method_with_means_over_seeds(tmp_path):
@@ -238,8 +242,53 @@ def test_label_reach_records_get_one_row_per_method_with_means_over_seeds(tmp_pa
               "per_seed": {"1": seed(0.2, 0.2), "2": seed(0.4, 0.3)}}
     (tmp_path / "label_reach").mkdir()
     (tmp_path / "label_reach" / "drone_flythrough.json").write_text(json.dumps(record))
-    lines = report.label_reach_table(tmp_path)
-    assert lines[-4] == report.LABEL_REACH_HEADER[0]
+    lines = LABEL_REACH.table(tmp_path)
+    assert lines[-4] == LABEL_REACH.lines(record)[0]  # the header the kind prints
     assert lines[-2:] == ["| drone_flythrough | our expert | 2 | 0.1 / 0.3 | BC | 0.5 / 2 | 40% | 10% |",
                           "| drone_flythrough | our expert | 2 | 0.1 / 0.3 | CCIL | 0.5 / 2 | 25% | 10% |"]
-    assert report.label_reach_table(tmp_path / "nothing") == []
+    assert LABEL_REACH.table(tmp_path / "nothing") == []
+
+
+def schema_problems(value, hint, where: str = "results") -> list[str]:
+    """Where ``value`` (parsed JSON) departs from the type ``hint``: missing required keys, wrong basic types."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if hint is typing.Any:
+        return []
+    if origin in (typing.Union, types.UnionType):
+        found = [schema_problems(value, option, where) for option in args]
+        return [] if any(not f for f in found) else min(found, key=len)
+    if typing.is_typeddict(hint):
+        if not isinstance(value, dict):
+            return [f"{where}: {type(value).__name__}, expected {hint.__name__}"]
+        missing = [f"{where}.{key}: missing" for key in sorted(hint.__required_keys__ - value.keys())]
+        fields = typing.get_type_hints(hint)
+        return missing + [p for key, item in value.items() if key in fields
+                          for p in schema_problems(item, fields[key], f"{where}.{key}")]
+    if origin is dict:
+        if not isinstance(value, dict):
+            return [f"{where}: {type(value).__name__}, expected a mapping"]
+        return [p for key, item in value.items() for p in schema_problems(item, args[1], f"{where}.{key}")]
+    if origin is list:
+        if not isinstance(value, list):
+            return [f"{where}: {type(value).__name__}, expected a list"]
+        return [p for i, item in enumerate(value) for p in schema_problems(item, args[0], f"{where}[{i}]")]
+    allowed = {float: (int, float), type(None): (type(None),)}.get(hint, (hint,))
+    if isinstance(value, bool) and hint is not bool or not isinstance(value, allowed):
+        return [f"{where}: {type(value).__name__} {value!r:.40}, expected {getattr(hint, '__name__', hint)}"]
+    return []
+
+
+def test_schema_checker_names_a_missing_key_and_a_wrong_type():
+    good = json.loads((REPO_ROOT / "results" / "pendulum_cont.json").read_text())
+    assert schema_problems(good, schema.Results) == []
+    bad = copy.deepcopy(good)
+    del bad["labels"]["accepted"]
+    bad["methods"]["bc"]["per_seed"][0]["episodes"] = "20"
+    bad["robustness"] = None  # optional, and None where robustness was not measured
+    assert schema_problems(bad, schema.Results) == [  # in the document's order
+        "results.methods.bc.per_seed[0].episodes: str '20', expected int", "results.labels.accepted: missing"]
+
+
+@pytest.mark.parametrize("path", sorted((REPO_ROOT / "results").glob("*.json")), ids=lambda p: p.stem)
+def test_every_committed_results_file_matches_the_schema(path):
+    assert schema_problems(json.loads(path.read_text()), schema.Results) == []

@@ -150,7 +150,7 @@ def test_a_field_added_later_keeps_earlier_runs_valid_at_its_old_behaviour_and_c
     from omegaconf import OmegaConf
 
     from ccil_rl.config import Config
-    from ccil_rl.pipeline import config_hash
+    from ccil_rl.run.cache import config_hash
 
     cfg = OmegaConf.merge(OmegaConf.structured(Config), {"task": {"name": "pendulum_cont"}, "budget": {"name": "smoke"}})
     earlier = OmegaConf.to_container(cfg)

@@ -162,12 +162,13 @@ def test_robustness_of_a_finished_run_from_its_saved_policies(tmp_path):
     proc, _ = run_cli("task=pendulum_cont", *COMMON, "seeds=[0]", run_dir=run_dir)
     assert proc.returncode == 0, _describe(proc)
     assert json.loads((run_dir / "results.json").read_text())["robustness"] is None
-    done = subprocess.run([sys.executable, str(REPO_ROOT / "scripts" / "robustness_of_run.py"), str(run_dir),
+    done = subprocess.run([sys.executable, "-m", "ccil_rl.diagnose", "robustness", str(run_dir),
                            "--results", str(run_dir / "results.json"), "--raw", str(run_dir / "seeds"), "--episodes", "2"],
                           cwd=REPO_ROOT, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     results = json.loads((run_dir / "results.json").read_text())
     assert set(results["robustness"]["label_action_error"]) == {"bc", "noisebc", "ccil"}
+    assert results["robustness"]["measured_after_the_run"].startswith("python -m ccil_rl.diagnose robustness ")
     assert results["labels"]["per_seed"][0]["certificate"]["labels"] == results["labels"]["accepted"]
     seed = json.loads((run_dir / "seeds" / "seed0.json").read_text())
     assert seed["robustness"]["perturbation"]["bc"]["kick_levels"] == [0.0, 0.3, 1.0, 3.0]
@@ -178,7 +179,7 @@ def test_robustness_of_a_finished_run_from_its_saved_policies(tmp_path):
     results["labels"]["per_seed"][0].pop("certificate")
     (run_dir / "results.json").write_text(json.dumps(results))
     (run_dir / "seeds" / "seed0.json").write_text(json.dumps(seed))
-    again = subprocess.run([sys.executable, str(REPO_ROOT / "scripts" / "robustness_of_run.py"), str(run_dir),
+    again = subprocess.run([sys.executable, "-m", "ccil_rl.diagnose", "robustness", str(run_dir),
                             "--results", str(run_dir / "results.json"), "--raw", str(run_dir / "seeds"),
                             "--only-certificates"], cwd=REPO_ROOT, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0, again.stderr[-3000:]

@@ -7,7 +7,7 @@ from omegaconf import OmegaConf
 
 from ccil_rl.config import DynamicsConfig
 from ccil_rl.data.demos import collect_demonstrations, split_episodes
-from ccil_rl.pipeline import train_dynamics
+from ccil_rl.run.stages import train_dynamics
 from ccil_rl.selection import candidate_configs, error_bound, select_dynamics
 from ccil_rl.tasks import get_task
 
@@ -28,10 +28,23 @@ def test_bounds_follow_the_theorems():
 def test_default_grid_is_the_appendix_sweep_plus_the_unconstrained_reference():
     candidates = candidate_configs(dynamics_cfg(mode="bound"))
     assert len(candidates) == 25
-    assert candidates[0][1].continuity == "none"
+    assert candidates[0][1].continuity == {"name": "none"}
     grid = {(p["lipschitz"], p["penalty_weight"], p["sampling_sigma"]) for p, _ in candidates[1:]}
     assert len(grid) == 24 and (10.0, 0.5, 5e-4) in grid and (2.0, 0.3, 1e-4) in grid
-    assert all(c.continuity == "sampling" and "selection" not in c for _, c in candidates[1:])
+    assert all(c.continuity.name == "sampling" and "selection" not in c for _, c in candidates[1:])
+    # the candidates' node holds what their description says, with the sampling penalty's other defaults
+    params, cfg = candidates[1]
+    assert cfg.continuity == {"name": "sampling", "lipschitz": params["lipschitz"], "weight": params["penalty_weight"],
+                              "sigma": params["sampling_sigma"], "num_samples": 1, "fraction": 1.0}
+
+
+def test_candidates_keep_the_configured_sampling_penaltys_other_settings():
+    dcfg = dynamics_cfg(mode="bound", lipschitz=[3.0], penalty_weight=[0.5], sampling_sigma=[1e-4])
+    dcfg.continuity = {"name": "sampling", "lipschitz": 9.0, "weight": 9.0, "sigma": 9.0, "num_samples": 5, "fraction": 0.5}
+    (none, _), (params, cfg) = candidate_configs(dcfg)
+    assert params == {"continuity": "sampling", "lipschitz": 3.0, "penalty_weight": 0.5, "sampling_sigma": 1e-4}
+    assert cfg.continuity == {"name": "sampling", "lipschitz": 3.0, "weight": 0.5, "sigma": 1e-4, "num_samples": 5,
+                              "fraction": 0.5}
 
 
 @pytest.fixture(scope="module")
@@ -69,7 +82,7 @@ def run_selection(tmp_path, *overrides: str) -> dict:
     from hydra import compose, initialize_config_dir
 
     from ccil_rl.config import register_configs
-    from ccil_rl.pipeline import run
+    from ccil_rl.run import run
     from conftest import REPO_ROOT
 
     register_configs()
@@ -112,8 +125,12 @@ def test_task_configs_without_release_settings_use_the_recorded_choice(task):
     from ccil_rl.config import register_configs
     from conftest import REPO_ROOT
 
+    from ccil_rl.objectives.continuity import FLAT_FIELDS
+
+    # recorded with the flat names (continuity, lipschitz, penalty_weight, sampling_sigma)
     chosen = json.loads((REPO_ROOT / "results" / "selection" / f"{task}.json").read_text())["chosen"]
     register_configs()
     with initialize_config_dir(config_dir=str(REPO_ROOT / "conf"), version_base="1.3"):
-        dynamics = compose("config", overrides=[f"task={task}"]).dynamics
-    assert {key: dynamics[key] for key in chosen} == pytest.approx(chosen)
+        node = compose("config", overrides=[f"task={task}"]).dynamics.continuity
+    setting = {flat: name for name, flat in FLAT_FIELDS.items()}
+    assert {key: node.name if key == "continuity" else node[setting[key]] for key in chosen} == pytest.approx(chosen)

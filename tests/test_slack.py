@@ -15,6 +15,7 @@ from ccil_rl.data.demos import collect_demonstrations
 from ccil_rl.envs import pendulum as P
 from ccil_rl.modules.dynamics import ResidualDynamics, make_dynamics_module
 from ccil_rl.modules.slack import SlackNetwork
+from ccil_rl.objectives.continuity import JacobianPenalty, NoContinuity, SamplingPenalty, Slack
 from ccil_rl.objectives.dynamics import DynamicsLoss
 from ccil_rl.tasks import get_task
 
@@ -57,16 +58,19 @@ def _sampling_violation(model, x, noise):
     return (ratio - L).clamp_min(0).mean(0)
 
 
-def _loss(model, slack, penalty, **kwargs):
-    return DynamicsLoss(make_dynamics_module(model), continuity="slack", slack_network=slack, slack_penalty=penalty,
-                        slack_cost=BETA, lipschitz=L, penalty_weight=LAMBDA, sampling_sigma=SIGMA,
-                        num_samples=NUM_SAMPLES, **kwargs)
+def _loss(model, slack, penalty, fraction=1.0, power_iterations=2):
+    penalties = {
+        "none": NoContinuity(),
+        "sampling": SamplingPenalty(lipschitz=L, weight=LAMBDA, sigma=SIGMA, num_samples=NUM_SAMPLES, fraction=fraction),
+        "jacobian": JacobianPenalty(lipschitz=L, weight=LAMBDA, power_iterations=power_iterations, fraction=fraction),
+    }
+    return DynamicsLoss(make_dynamics_module(model), continuity=Slack(cost=BETA, penalty=penalties[penalty]), network=slack)
 
 
 @pytest.mark.parametrize("penalty,fraction", [("none", 1.0), ("sampling", 1.0), ("sampling", 0.25), ("jacobian", 1.0)])
 def test_slack_loss_is_paper_eq3_on_a_hand_made_batch(penalty, fraction):
     td, model, slack = _hand_made()
-    loss = _loss(model, slack, penalty, penalty_fraction=fraction, power_iterations=200)
+    loss = _loss(model, slack, penalty, fraction=fraction, power_iterations=200)
     torch.manual_seed(7)
     out = loss(td)
     with torch.no_grad():
@@ -122,13 +126,13 @@ def test_keep_weights_and_kept_fraction_report_what_the_weights_say():
     fresh = _loss(model, SlackNetwork(3), "none")
     assert fresh.kept_fraction(td) == 1.0
     with pytest.raises(ValueError, match="slack"):
-        DynamicsLoss(make_dynamics_module(model), continuity="none").keep_weights(td)
+        DynamicsLoss(make_dynamics_module(model)).keep_weights(td)
 
 
 def _pendulum_disc_slack_cost() -> float:
     from omegaconf import OmegaConf
 
-    return float(OmegaConf.load(REPO_ROOT / "conf" / "task" / "pendulum_disc.yaml").dynamics.slack_cost)
+    return float(OmegaConf.load(REPO_ROOT / "conf" / "task" / "pendulum_disc.yaml").dynamics.continuity.cost)
 
 
 def test_slack_drops_the_wall_transitions_on_pendulum_disc():
@@ -147,9 +151,8 @@ def test_slack_drops_the_wall_transitions_on_pendulum_disc():
     beta = _pendulum_disc_slack_cost()
     torch.manual_seed(0)
     model = ResidualDynamics(3, 1, hidden=(64, 64)).fit_normalization(demos)
-    loss = DynamicsLoss(make_dynamics_module(model), continuity="slack", slack_network=SlackNetwork(3),
-                        slack_cost=beta, lipschitz=2.0, penalty_weight=1e-3, sampling_sigma=3e-4, num_samples=1,
-                        slack_penalty="sampling")
+    penalty = SamplingPenalty(lipschitz=2.0, weight=1e-3, sigma=3e-4, num_samples=1)
+    loss = DynamicsLoss(make_dynamics_module(model), continuity=Slack(cost=beta, penalty=penalty), network=SlackNetwork(3))
     opt = torch.optim.Adam(loss.parameters(), lr=3e-3)
     for _ in range(1000):
         out = loss(demos)

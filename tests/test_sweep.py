@@ -66,14 +66,14 @@ def test_a_killed_job_is_reported_and_the_rest_still_aggregate(joblib_sweep, tmp
 def test_submitit_local_multirun_reports_a_failed_job_and_keeps_the_others(tmp_path):
     sweep_dir = tmp_path / "sweep"
     proc = multirun(sweep_dir, "hydra/launcher=local_processes", "task=pendulum_cont", "seeds=[0],[1]",
-                    "dynamics.lipschitz=2.0,-1.0")
+                    "dynamics.continuity.lipschitz=2.0,-1.0")
     assert proc.returncode == 0, proc.stderr[-2000:]
     result = subprocess.run([sys.executable, "-m", "ccil_rl.sweep", str(sweep_dir)], cwd=REPO_ROOT,
                             capture_output=True, text=True, timeout=300)
     assert result.returncode == 3, result.stderr
     summary = json.loads((sweep_dir / "sweep_summary.json").read_text())
     assert len(summary["failed"]) == 2
-    assert all("dynamics.lipschitz" in f["error"] for f in summary["failed"])
+    assert all("dynamics.continuity.lipschitz" in f["error"] for f in summary["failed"])
     (conf,) = summary["configurations"]
     assert conf["seeds"] == [0, 1]
     assert "failed: " in result.stderr and "1 configuration(s) from 2 finished job(s); 2 failed" in result.stdout

@@ -270,7 +270,7 @@ def test_subnormals_are_flushed_inside_the_block_and_the_setting_restored_after(
 
 
 def test_the_pipeline_runs_with_subnormals_flushed_and_leaves_the_setting_as_it_found_it(monkeypatch):
-    import ccil_rl.pipeline as pipeline
+    import ccil_rl.run as pipeline
 
     seen = []
     monkeypatch.setattr(pipeline, "_run", lambda cfg, run_dir: seen.append(denormals_flushed()) or {})

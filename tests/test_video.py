@@ -8,7 +8,7 @@ from PIL import Image
 
 from ccil_rl.config import register_configs
 from ccil_rl.errors import ConfigError
-from ccil_rl.pipeline import run
+from ccil_rl.run import run
 from ccil_rl.video import animate_pendulum
 
 from conftest import REPO_ROOT

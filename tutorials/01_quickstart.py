@@ -16,7 +16,7 @@
 # %% [markdown]
 # # Quickstart: CCIL on the pendulum in a plain TorchRL script
 #
-# This notebook builds the whole CCIL pipeline from its pieces — no Hydra, no `pipeline.run` — so you can
+# This notebook builds the whole CCIL pipeline from its pieces — no Hydra, no `ccil_rl.run` — so you can
 # see what each component consumes and produces:
 #
 # 1. expert demonstrations in TorchRL's TED layout,
@@ -38,6 +38,7 @@ from ccil_rl import (DYNAMICS_KEYS, TASKS, CorrectiveLabeler, DynamicsLoss, Resi
                      collect_demonstrations, make_bc_policy, make_buffer, make_dynamics_module,
                      make_mixed_buffer, make_offline_trainer, oracle_label_error)
 from ccil_rl.evaluation import evaluate_policy
+from ccil_rl.objectives.continuity import SamplingPenalty
 
 FAST = os.environ.get("CCIL_TUTORIALS_FAST", "0") == "1"
 DEMOS, DYN_STEPS, BC_STEPS, EPISODES = (4, 100, 200, 10) if FAST else (50, 2000, 5000, 100)
@@ -61,7 +62,8 @@ demos
 
 # %%
 model = ResidualDynamics(task.obs_dim, task.action_dim, hidden=(256, 256)).fit_normalization(demos)
-dynamics_loss = DynamicsLoss(make_dynamics_module(model), continuity="sampling", lipschitz=2.0, penalty_weight=1e-3)
+dynamics_loss = DynamicsLoss(make_dynamics_module(model),
+                             continuity=SamplingPenalty(lipschitz=2.0, weight=1e-3, num_samples=5))
 make_offline_trainer(dynamics_loss, make_buffer(demos, keys=DYNAMICS_KEYS), optim_steps=DYN_STEPS,
                      batch_size=512, progress_bar=False).train()
 with torch.no_grad():

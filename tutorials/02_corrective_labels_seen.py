@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -30,6 +32,7 @@ from ccil_rl import (DYNAMICS_KEYS, TASKS, CorrectiveLabeler, DynamicsLoss, Resi
                      collect_demonstrations, make_buffer, make_dynamics_module, make_offline_trainer,
                      oracle_label_error)
 from ccil_rl.envs.pendulum import DEFAULT_WALL_ANGLE, angle
+from ccil_rl.objectives.continuity import NoContinuity, SamplingPenalty
 
 FAST = os.environ.get("CCIL_TUTORIALS_FAST", "0") == "1"
 DEMOS, STEPS = (3, 100) if FAST else (20, 3000)
@@ -42,9 +45,12 @@ def phase(obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return theta, obs[..., 2]
 
 
+OPTIONS = {"none": NoContinuity(), "sampling": SamplingPenalty(lipschitz=2.0, weight=1e-2, num_samples=5)}
+
+
 def fit(demos, continuity: str) -> ResidualDynamics:
     model = ResidualDynamics(3, 1, hidden=(256, 256)).fit_normalization(demos)
-    loss = DynamicsLoss(make_dynamics_module(model), continuity=continuity, lipschitz=2.0, penalty_weight=1e-2)
+    loss = DynamicsLoss(make_dynamics_module(model), continuity=OPTIONS[continuity])
     make_offline_trainer(loss, make_buffer(demos, keys=DYNAMICS_KEYS), optim_steps=STEPS, batch_size=512,
                          progress_bar=False).train()
     return model

@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -21,7 +23,8 @@
 # - **ε**, its one-step prediction error on held-out episodes, and
 # - **K = ‖∂f̂/∂s‖₂**, its local Lipschitz constant at the data (what the label solvers actually see).
 #
-# `DynamicsLoss` offers five ways to train it — `none`, `spectral`, `sampling`, `jacobian` and `slack`. This
+# `DynamicsLoss` offers five continuity options to train it with (`ccil_rl.objectives.continuity`) — `NoContinuity`,
+# `SpectralCap`, `SamplingPenalty`, `JacobianPenalty` and `Slack`. This
 # notebook trains each on the same demonstrations of two pendulums, the smooth swing-up (`pendulum_cont`) and the
 # one with a wall that reverses the velocity (`pendulum_disc`, a discontinuous map), and plots both numbers. At
 # the end, the appendix's bound-based model selection picks a model from a small grid without looking at any
@@ -42,9 +45,10 @@ from ccil_rl import (DYNAMICS_KEYS, TASKS, DynamicsLoss, ResidualDynamics, colle
                      make_dynamics_module, make_offline_trainer)
 from ccil_rl.config import DynamicsConfig, DynamicsSelectionConfig
 from ccil_rl.data.demos import split_episodes
-from ccil_rl.modules.lipschitz import SpectralProjection, jacobian_spectral_norm
-from ccil_rl.modules.slack import SlackNetwork
-from ccil_rl.pipeline import train_dynamics
+from ccil_rl.modules.lipschitz import jacobian_spectral_norm
+from ccil_rl.objectives.continuity import (Continuity, JacobianPenalty, NoContinuity, SamplingPenalty, Slack, SpectralCap,
+                                           continuity_node)
+from ccil_rl.run.stages import train_dynamics
 from ccil_rl.selection import select_dynamics
 
 torch.set_num_threads(1)
@@ -69,15 +73,17 @@ for name in ("pendulum_cont", "pendulum_disc"):
 # %% [markdown]
 # ## One model per continuity option
 # All penalties act on the network between *normalised* inputs and *normalised* residuals, so one `L = 2` and
-# one `λ` mean the same thing for every option:
+# one `λ` mean the same thing for every option. Each option is one dataclass holding its own settings; on the
+# command line `dynamics=<name>` (or `dynamics/continuity=<name>`) picks it and `dynamics.continuity.<field>=...`
+# sets a field:
 #
-# | option | what it does |
+# | option (config name) | what it does |
 # |---|---|
-# | `none` | plain MSE |
-# | `spectral` | after every step, each layer is rescaled to `‖W‖₂ ≤ cap` (a `post_optim` hook), so the network is globally `cap³`-Lipschitz |
-# | `sampling` | `λ·E max(‖ĝ(x+Δ) − ĝ(x)‖/‖Δ‖ − L, 0)` with small random `Δ` |
-# | `jacobian` | `λ·max(‖J_ĝ(x)‖₂ − L, 0)` at the data points, by power iteration |
-# | `slack` | a slack network may down-weight transitions it cannot fit smoothly, paying `β` per skipped sample |
+# | `NoContinuity()` (`none`) | plain MSE |
+# | `SpectralCap(cap)` (`spectral`) | after every step, each layer is rescaled to `‖W‖₂ ≤ cap` (its `projection`, a `post_optim` hook), so the network is globally `cap³`-Lipschitz |
+# | `SamplingPenalty(lipschitz, weight, sigma, num_samples, fraction)` (`sampling`) | `λ·E max(‖ĝ(x+Δ) − ĝ(x)‖/‖Δ‖ − L, 0)` with small random `Δ` |
+# | `JacobianPenalty(lipschitz, weight, power_iterations, fraction)` (`jacobian`) | `λ·max(‖J_ĝ(x)‖₂ − L, 0)` at the data points, by power iteration |
+# | `Slack(cost, penalty)` (`slack`) | a slack network may down-weight transitions it cannot fit smoothly, paying `β = cost` per skipped sample; `penalty` applies to the kept ones |
 #
 # K is measured with `ResidualDynamics.state_jacobian_norm` (power iteration on Jacobian-vector products) at
 # training states. The pendulum is ours, so we also know the *true* local constant: the same norm of the real
@@ -85,22 +91,19 @@ for name in ("pendulum_cont", "pendulum_disc"):
 
 # %%
 OPTIONS = {
-    "none": {},
-    "spectral": {},
-    "sampling": {"lipschitz": 2.0, "penalty_weight": 1e-2},
-    "jacobian": {"lipschitz": 2.0, "penalty_weight": 1e-2, "power_iterations": 1},
-    "slack": {"lipschitz": 2.0, "penalty_weight": 1e-2},
+    "none": NoContinuity(),
+    "spectral": SpectralCap(cap=2.0),
+    "sampling": SamplingPenalty(lipschitz=2.0, weight=1e-2),
+    "jacobian": JacobianPenalty(lipschitz=2.0, weight=1e-2, power_iterations=1),
+    "slack": Slack(penalty=SamplingPenalty(lipschitz=2.0, weight=1e-2)),
 }
-SPECTRAL_CAP = 2.0
 
 
-def fit(train, continuity: str, **kwargs) -> ResidualDynamics:
+def fit(train, continuity: Continuity) -> ResidualDynamics:
     torch.manual_seed(0)
     model = ResidualDynamics(3, 1, hidden=(256, 256)).fit_normalization(train)
-    slack = SlackNetwork(3) if continuity == "slack" else None
-    loss = DynamicsLoss(make_dynamics_module(model), continuity=continuity, slack_network=slack, num_samples=1,
-                        **kwargs)
-    projection = SpectralProjection(model.net, SPECTRAL_CAP) if continuity == "spectral" else None
+    loss = DynamicsLoss(make_dynamics_module(model), continuity=continuity)  # Slack makes its slack network here
+    projection = continuity.projection(model)  # SpectralCap's, None for the others
     make_offline_trainer(loss, make_buffer(train, keys=DYNAMICS_KEYS), optim_steps=STEPS, batch_size=512,
                          post_optim=projection, progress_bar=False).train()
     if projection is not None:
@@ -115,9 +118,9 @@ for name, (train, validation) in data.items():
                                               probe["observation"], iterations=20)
     print(f"{name}  (true map: K mean {true_local[name].mean():.3f}, max {true_local[name].max():.3f})")
     figures[name] = {}
-    for continuity, kwargs in OPTIONS.items():
+    for continuity, option in OPTIONS.items():
         start = time.perf_counter()
-        model = fit(train, continuity, **kwargs)
+        model = fit(train, option)
         with torch.no_grad():
             pred = model(validation["observation"], validation["action"])
         error = (pred - validation["next", "observation"]).norm(dim=-1)
@@ -182,13 +185,13 @@ plt.show()
 # `select_dynamics` trains a grid of sampling-penalty models plus an unconstrained one and keeps the one with the
 # smallest label-error bound — here BackTrack's `ε + 2·K·‖C‖` (Theorem 4.2), with `C` the mean expert step and K
 # the largest measured local constant. It uses the training and validation episodes only, never a return.
-# `pipeline.train_dynamics` is the pipeline's fitting function, which takes a `DynamicsConfig`; on the command
+# `ccil_rl.run.stages.train_dynamics` is the pipeline's fitting function, which takes a `DynamicsConfig`; on the command
 # line the same selection is `dynamics=bound_selection`.
 
 # %%
 train, validation = data["pendulum_disc"]
 dcfg = OmegaConf.structured(DynamicsConfig(
-    continuity="sampling", hidden=[256, 256],
+    continuity=continuity_node(SamplingPenalty()), hidden=[256, 256],
     selection=DynamicsSelectionConfig(mode="bound", lipschitz=[2.0, 10.0], penalty_weight=[0.5], sampling_sigma=[3e-4]),
 ))
 model, chosen, record = select_dynamics(

@@ -47,6 +47,7 @@ from ccil_rl.data.loaders import load_minari
 from ccil_rl.datasets import paper_data_path
 from ccil_rl.errors import DataError
 from ccil_rl.evaluation import evaluate_policy
+from ccil_rl.objectives.continuity import SamplingPenalty
 
 torch.set_num_threads(1)
 logging.getLogger("torchrl").setLevel(logging.WARNING)
@@ -195,8 +196,7 @@ print(f"{mw_demos['episode'].unique().numel()} successful demonstrations, {mw_de
 
 # %%
 model = ResidualDynamics(task.obs_dim, task.action_dim, hidden=(256, 256)).fit_normalization(mw_demos)
-loss = DynamicsLoss(make_dynamics_module(model), continuity="sampling", lipschitz=3.0, penalty_weight=5e-4,
-                    num_samples=1)
+loss = DynamicsLoss(make_dynamics_module(model), continuity=SamplingPenalty(lipschitz=3.0, weight=5e-4, num_samples=1))
 make_offline_trainer(loss, make_buffer(mw_demos, keys=DYNAMICS_KEYS), optim_steps=DYN_STEPS, batch_size=512,
                      progress_bar=False).train()
 labels = CorrectiveLabeler(model, mode="backtrack", solver="newton", max_distance=10.0)(mw_demos)

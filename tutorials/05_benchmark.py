@@ -5,6 +5,8 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
 #   kernelspec:
 #     display_name: Python 3
 #     language: python
@@ -37,7 +39,7 @@ from pathlib import Path
 from IPython.display import Image, Markdown, display
 
 from ccil_rl import report
-from ccil_rl.pipeline import format_table
+from ccil_rl.run.aggregate import format_table
 from ccil_rl.sweep import aggregate_sweep
 
 FAST = os.environ.get("CCIL_TUTORIALS_FAST", "0") == "1"
@@ -80,8 +82,9 @@ results = json.loads((sweep_dir / configuration["results"]).read_text())
 print(format_table(results))
 
 # %% [markdown]
-# The aggregate has the same schema as a single run's `results.json`, so the report's functions read it too:
-# each method's mean over seeds with its 95% bootstrap interval, and each seed's own mean as a dot.
+# The aggregate has the same schema as a single run's `results.json` (written down in `ccil_rl.schema.Results`),
+# so the report's functions read it too: each method's mean over seeds with its 95% bootstrap interval, and each
+# seed's own mean as a dot.
 
 # %%
 report.plot_returns({"sweep": results}, sweep_dir / "sweep_returns.png")
@@ -92,7 +95,9 @@ display(Image(filename=str(sweep_dir / "sweep_returns.png")))
 # `results/` holds the benchmark runs: `results/<task>.json` (the aggregate with its resolved config, machine and
 # package versions), every episode's return under `results/raw/` and the random-policy references used for
 # normalised scores. `python -m ccil_rl.report` regenerates `results/README.md`, the two figures and the README
-# section from them; the same functions, called here, return the table and draw the figures.
+# section from them; the same functions, called here, return the table and draw the figures. Every table is a list
+# of declared columns (`ccil_rl.report.markdown.Column`) with one header and one cell function each, and the
+# method columns come from the method registry, `ccil_rl.methods.METHODS`.
 
 # %%
 results_dir = REPO / "results"

@@ -1,4 +1,3 @@
-continuity: jacobian
-# the power iteration costs several network passes: evaluate it on a quarter of each batch
-power_iterations: 1
-penalty_fraction: 0.25
+# the continuity option jacobian (conf/dynamics/continuity/jacobian.yaml); `dynamics/continuity=<name>` picks any registered one
+defaults:
+  - continuity: jacobian

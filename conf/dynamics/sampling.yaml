@@ -1,1 +1,3 @@
-continuity: sampling
+# the continuity option sampling (conf/dynamics/continuity/sampling.yaml); `dynamics/continuity=<name>` picks any registered one
+defaults:
+  - continuity: sampling

@@ -11,7 +11,8 @@ task:
   name: ant
 dynamics:
   hidden: [512, 512]
-  slack_cost: 1.0
+  continuity:
+    cost: 1.0
   epochs: 200
   batch_size: 512
 labels:

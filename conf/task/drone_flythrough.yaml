@@ -13,9 +13,11 @@ task:
   name: drone_flythrough
 dynamics:
   hidden: [512, 512]
-  lipschitz: 2.0
-  penalty_weight: 0.5
-  slack_cost: 1.0
+  continuity:
+    cost: 1.0
+    penalty:
+      lipschitz: 2.0
+      weight: 0.5
   epochs: 100
   batch_size: 512
 labels:

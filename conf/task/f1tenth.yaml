@@ -11,7 +11,8 @@ task:
   name: f1tenth
 dynamics:
   hidden: [512, 512]
-  spectral_cap: 1.0
+  continuity:
+    cap: 1.0
   epochs: 100
   batch_size: 512
 labels:

@@ -10,8 +10,9 @@ task:
   name: hopper
 dynamics:
   hidden: [512, 512]
-  lipschitz: 2.0
-  penalty_weight: 5.0e-4
+  continuity:
+    lipschitz: 2.0
+    weight: 5.0e-4
   epochs: 200
   batch_size: 512
 labels:

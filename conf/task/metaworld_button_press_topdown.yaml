@@ -12,8 +12,9 @@ task:
   name: metaworld_button_press_topdown
 dynamics:
   hidden: [512, 512]
-  lipschitz: 2.0
-  penalty_weight: 5.0e-4
+  continuity:
+    lipschitz: 2.0
+    weight: 5.0e-4
   epochs: 350
   batch_size: 512
 labels:

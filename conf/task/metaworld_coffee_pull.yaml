@@ -12,7 +12,8 @@ task:
   name: metaworld_coffee_pull
 dynamics:
   hidden: [512, 512]
-  spectral_cap: 4.0
+  continuity:
+    cap: 4.0
   epochs: 100
   batch_size: 512
 labels:

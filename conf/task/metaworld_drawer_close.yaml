@@ -12,8 +12,9 @@ task:
   name: metaworld_drawer_close
 dynamics:
   hidden: [512, 512]
-  lipschitz: 3.0
-  penalty_weight: 5.0e-4
+  continuity:
+    lipschitz: 3.0
+    weight: 5.0e-4
   epochs: 250
   batch_size: 512
 labels:

@@ -14,9 +14,10 @@ task:
   name: metaworld_drawer_open
 dynamics:
   hidden: [512, 512]
-  lipschitz: 3.0
-  penalty_weight: 0.5
-  sampling_sigma: 0.0001
+  continuity:
+    lipschitz: 3.0
+    weight: 0.5
+    sigma: 0.0001
   epochs: 250
   batch_size: 512
 labels:

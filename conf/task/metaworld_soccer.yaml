@@ -14,9 +14,10 @@ task:
   name: metaworld_soccer
 dynamics:
   hidden: [512, 512]
-  lipschitz: 2.0
-  penalty_weight: 0.3
-  sampling_sigma: 0.0003
+  continuity:
+    lipschitz: 2.0
+    weight: 0.3
+    sigma: 0.0003
   epochs: 100
   batch_size: 512
 labels:

@@ -9,8 +9,9 @@ task:
   name: pendulum_cont
 dynamics:
   hidden: [512, 512]
-  lipschitz: 2.0
-  penalty_weight: 1.0e-3
+  continuity:
+    lipschitz: 2.0
+    weight: 1.0e-3
   epochs: 100
   batch_size: 512
 labels:

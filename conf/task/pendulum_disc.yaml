@@ -10,9 +10,11 @@ task:
   name: pendulum_disc
 dynamics:
   hidden: [256, 256]
-  lipschitz: 2.0
-  penalty_weight: 1.0e-3
-  slack_cost: 0.1
+  continuity:
+    cost: 0.1
+    penalty:
+      lipschitz: 2.0
+      weight: 1.0e-3
   epochs: 500
   batch_size: 2048
 labels:

@@ -10,7 +10,8 @@ task:
   name: walker2d
 dynamics:
   hidden: [512, 512]
-  spectral_cap: 2.0
+  continuity:
+    cap: 2.0
   epochs: 200
   batch_size: 512
 labels:

@@ -1,7 +1,7 @@
 """How far do a run's corrective labels reach, against the states its policies drift to?
 
-``python scripts/label_reach.py RUN_DIR --out results/label_reach/<task>.json``; ``--show FILE...`` prints the
-tables of records written earlier.
+``python -m ccil_rl.diagnose label_reach RUN_DIR --out results/label_reach/<task>.json``; ``--show FILE...`` prints
+the tables of records written earlier.
 
 Labels can only correct drift of the size they cover. Per seed of a finished run directory this regenerates
 the labels from the saved dynamics model (checked against the recorded ones), rolls every saved policy out on
@@ -28,12 +28,13 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm import tqdm
 
 from ccil_rl.config import METHODS
+from ccil_rl.diagnose.records import LABEL_REACH
 from ccil_rl.evaluation import alive_steps, episode_returns, perturbed_env
 from ccil_rl.errors import SavedRunError
 from ccil_rl.labels.neighbours import nearest_rows
-from ccil_rl.measure_cli import measurement_parser, run_measurement
-from ccil_rl.pipeline import episode_steps, make_policy
-from ccil_rl.report import LABEL_REACH_HEADER, label_reach_rows
+from ccil_rl.measure_cli import add_measurement_arguments, run_measurement
+from ccil_rl.run.stages import episode_steps
+from ccil_rl.run.factories import make_policy
 from ccil_rl.saved_runs import (load_run_directory, load_saved_policy, regenerate_saved_labels, run_identity,
                                 saved_seeds)
 
@@ -91,7 +92,7 @@ def largest_input_offsets(record: dict, count: int = 3) -> list[str]:
 def print_record(record: dict, top: int = 3) -> None:
     """The record's reach table and, where it holds them, its ``top`` largest input offsets per method."""
     print(f"{record['task']}: seeds {record['seeds']}")
-    print("\n".join([*LABEL_REACH_HEADER, *label_reach_rows(record)]))
+    print("\n".join(LABEL_REACH.lines(record)))
     if "input_scale" in record:
         print("\n".join(largest_input_offsets(record, top)))
 
@@ -143,19 +144,19 @@ def measure(args: argparse.Namespace) -> dict:
             "input_scale": scale.tolist(), "seeds": seeds, "per_seed": per_seed}
 
 
-def main() -> None:
-    parser = measurement_parser(__doc__.splitlines()[0])
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """``RUN_DIR``, ``--show``, ``--out`` and the reach's own options."""
+    add_measurement_arguments(parser)
     parser.add_argument("--episodes", type=int, default=10, help="validation episodes per policy and seed")
     parser.add_argument("--states", type=int, default=5000, help="visited states measured per policy and seed")
     parser.add_argument("--top", type=int, default=3, help="observation dimensions listed per method, largest offset first")
     parser.add_argument("--seeds", type=int, nargs="+", default=None,
                         help="seeds to measure (default: every seed with a saved dynamics model)")
-    args = parser.parse_args()
+
+
+def main(args: argparse.Namespace) -> None:
+    """Measure the run directory (or read the ``--show`` records) and print the tables."""
     record = run_measurement(args, measure, lambda r: print_record(r, args.top),
                              same=("task", "run_key", "episodes", "states"))
     if record is not None and args.out:
         print(f"-> {args.out}")
-
-
-if __name__ == "__main__":
-    main()

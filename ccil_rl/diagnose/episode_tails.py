@@ -1,6 +1,6 @@
 """Typical episodes and the bad tail: per-episode returns pooled over a run's seeds.
 
-``python scripts/episode_tails.py results/raw/drone_flythrough --below=-1e5``
+``python -m ccil_rl.diagnose episode_tails results/raw/drone_flythrough --below=-1e5``
 
 Where the reward is unbounded below (the drones' negative squared tracking error), a seed's mean return is
 decided by the few episodes that diverge. This prints, per method, the median return over all evaluation
@@ -34,11 +34,14 @@ def tails(seed_records: list[dict], below: float) -> dict[str, dict]:
     return out
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """``RAW_DIR...`` and ``--below``."""
     parser.add_argument("raw_dirs", type=Path, nargs="+", help="directories of seed<N>.json raw results")
     parser.add_argument("--below", type=float, required=True, help="return under which an episode counts as the tail")
-    args = parser.parse_args()
+
+
+def main(args: argparse.Namespace) -> None:
+    """Print a row per raw result directory and method; a directory without seed files is a one-line error."""
     records = {}
     for raw in args.raw_dirs:
         files = sorted(raw.glob("seed*.json"))
@@ -51,6 +54,3 @@ def main() -> None:
         for method, t in tails(seed_records, args.below).items():
             print(f"| {raw} | {method} | {t['episodes']} | {t['median']:.4g} | {100 * t['below_fraction']:.1f}% | "
                   f"{t['seeds_with_any']}/{t['seeds']} |")
-
-if __name__ == "__main__":
-    main()

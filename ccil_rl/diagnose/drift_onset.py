@@ -1,11 +1,11 @@
 """When do a run's policies leave the expert's states, and how far are their actions from the expert's there?
 
-``python scripts/drift_onset.py RUN_DIR --out results/drift_onset/<task>.json [--plot FILE]``; ``--show FILE...``
-prints the tables of records written earlier.
+``python -m ccil_rl.diagnose drift_onset RUN_DIR --out results/drift_onset/<task>.json [--plot FILE]``;
+``--show FILE...`` prints the tables of records written earlier.
 
 Averaged over a whole episode, drift says where the policies end up, not how they got there. For every seed of a
 finished run directory this rolls each saved policy, and the task's expert as a reference, out on the validation
-env seeds (``2 · eval.seed_offset + seed``, as ``label_reach.py``; never the evaluation seeds) under the
+env seeds (``2 · eval.seed_offset + seed``, as ``label_reach``; never the evaluation seeds) under the
 evaluation's perturbation (``--clean``: without it) for the first ``--steps`` steps and measures, per window of
 ``--window`` steps (steps of episodes that have ended are left out):
 
@@ -37,9 +37,10 @@ from tqdm import tqdm  # noqa: E402
 from ccil_rl.config import METHODS  # noqa: E402
 from ccil_rl.evaluation import alive_steps, perturbed_env  # noqa: E402
 from ccil_rl.labels.neighbours import nearest_rows  # noqa: E402
-from ccil_rl.measure_cli import measurement_parser, run_measurement  # noqa: E402
-from ccil_rl.pipeline import make_policy  # noqa: E402
-from ccil_rl.report import NAMES, save_figure  # noqa: E402
+from ccil_rl.measure_cli import add_measurement_arguments, run_measurement  # noqa: E402
+from ccil_rl.run.factories import make_policy  # noqa: E402
+from ccil_rl.report.names import NAMES  # noqa: E402
+from ccil_rl.report.plots import save_figure  # noqa: E402
 from ccil_rl.saved_runs import load_run_directory, load_saved_policy, run_identity, saved_seeds  # noqa: E402
 
 ROLES = ("expert", *METHODS)
@@ -167,8 +168,9 @@ def plot_onset(record: dict, path: Path) -> None:
     save_figure(fig, path)
 
 
-def main() -> None:
-    parser = measurement_parser(__doc__.splitlines()[0])
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """``RUN_DIR``, ``--show``, ``--out`` and the onset's own options."""
+    add_measurement_arguments(parser)
     parser.add_argument("--plot", type=Path, default=None, help="PNG of the curves (means over the record's seeds)")
     parser.add_argument("--episodes", type=int, default=10, help="validation episodes per policy and seed")
     parser.add_argument("--steps", type=int, default=120, help="steps from the start of each episode")
@@ -176,7 +178,10 @@ def main() -> None:
     parser.add_argument("--clean", action="store_true", help="roll out without the evaluation's perturbation")
     parser.add_argument("--seeds", type=int, nargs="+", default=None,
                         help="seeds to measure (default: every seed with a saved CCIL policy)")
-    args = parser.parse_args()
+
+
+def main(args: argparse.Namespace) -> None:
+    """Measure the run directory (or read the ``--show`` records), print the tables and draw ``--plot``."""
     if min(args.episodes, args.steps, args.window) < 1:
         sys.exit("error: --episodes, --steps and --window must be at least 1")
     record = run_measurement(args, measure, lambda r: print("\n".join(onset_table(r))),
@@ -186,7 +191,3 @@ def main() -> None:
         print(f"-> {args.plot}")
     if record is not None and args.out:
         print(f"-> {args.out}")
-
-
-if __name__ == "__main__":
-    main()

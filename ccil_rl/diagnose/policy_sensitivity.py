@@ -1,6 +1,6 @@
 """How strongly each trained policy's action reacts to its observation, on the expert's states (no training).
 
-``python scripts/policy_sensitivity.py RUN_DIR [--out results/sensitivity/<task>.json] [--states 5000]``
+``python -m ccil_rl.diagnose policy_sensitivity RUN_DIR [--out results/sensitivity/<task>.json] [--states 5000]``
 
 For every seed whose policies the run saved (``seed<N>_<method>.pt``), on a fixed random subset of the
 demonstrations' states ``s``, it measures
@@ -17,14 +17,15 @@ different run directories combine); ``python -m ccil_rl.report`` tabulates the f
 """
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import torch
 from torch.func import jacrev, vmap
 
 from ccil_rl.config import METHODS
-from ccil_rl.measure_cli import measurement_parser, run_measurement
-from ccil_rl.report import SENSITIVITY_HEADER, sensitivity_rows
+from ccil_rl.diagnose.records import POLICY_SENSITIVITY
+from ccil_rl.measure_cli import add_measurement_arguments, run_measurement
 from ccil_rl.saved_runs import load_run_directory, load_saved_policy, run_identity, saved_seeds
 from ccil_rl.transforms import perturb_observation
 
@@ -68,18 +69,18 @@ def measure(run_dir: Path, count: int) -> dict:
 def print_record(record: dict) -> None:
     """The record's table: means over its seeds."""
     print(f"{record['task']}: seeds {record['seeds']}, {record['states']} expert states")
-    print("\n".join([*SENSITIVITY_HEADER, *sensitivity_rows(record)]))
+    print("\n".join(POLICY_SENSITIVITY.lines(record)))
 
 
-def main() -> None:
-    parser = measurement_parser(__doc__.splitlines()[0], show=False)
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """``RUN_DIR``, ``--out`` and ``--states``."""
+    add_measurement_arguments(parser, show=False)
     parser.add_argument("--states", type=int, default=5000, help="expert states sampled (fixed seed 0)")
-    args = parser.parse_args()
+
+
+def main(args: argparse.Namespace) -> None:
+    """Measure the run directory and print the table."""
     run_measurement(args, lambda a: measure(a.run_dir, a.states), print_record,
                     same=("task", "run_key", "states", "observation_levels"))
     if args.out:
         print(f"-> {args.out}")
-
-
-if __name__ == "__main__":
-    main()

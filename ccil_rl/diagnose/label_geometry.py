@@ -1,6 +1,6 @@
 """Where a run's corrective labels sit among the expert's own states, and how steep a policy must be to fit both.
 
-``python scripts/label_geometry.py RUN_DIR [--out results/label_geometry/<task>.json] [--labels 5000]``
+``python -m ccil_rl.diagnose label_geometry RUN_DIR [--out results/label_geometry/<task>.json] [--labels 5000]``
 
 For every seed whose dynamics model the run saved (``seed<N>_dynamics.pt``) it regenerates the seed's labels
 (deterministic given the model and the seed; their counts and mean distance must match the ones the run
@@ -14,21 +14,22 @@ recorded in ``seeds/seed<N>.json``) and, on a random subset of the accepted ones
   ``‖a*_t − a*_{t−1}‖ / ‖s*_t − s*_{t−1}‖`` (the expert data's own steepness).
 
 A BackTrack label keeps the expert's action at a state one model step back, so on smooth trajectories it can land
-next to the previous expert state and its different action. Distances are in raw observation units, as in
-``scripts/policy_sensitivity.py``. Prints a markdown table (means over seeds) and writes the per-seed figures,
+next to the previous expert state and its different action. Distances are in raw observation units, as in the
+``policy_sensitivity`` kind. Prints a markdown table (means over seeds) and writes the per-seed figures,
 merged into an existing file of the same run key; ``python -m ccil_rl.report`` tabulates ``results/label_geometry/``.
 """
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import torch
 from tensordict import TensorDictBase
 from tqdm import tqdm
 
+from ccil_rl.diagnose.records import LABEL_GEOMETRY
 from ccil_rl.labels.neighbours import nearest_rows
-from ccil_rl.measure_cli import measurement_parser, run_measurement
-from ccil_rl.report import LABEL_GEOMETRY_HEADER, label_geometry_rows
+from ccil_rl.measure_cli import add_measurement_arguments, run_measurement
 from ccil_rl.saved_runs import load_run_directory, regenerate_saved_labels, run_identity, saved_seeds
 
 QUANTILES = torch.tensor([0.5, 0.9])
@@ -79,18 +80,18 @@ def measure(run_dir: Path, labels_per_seed: int) -> dict:
 def print_record(record: dict) -> None:
     """The record's table: means over its seeds."""
     print(f"{record['task']}: seeds {record['seeds']}")
-    print("\n".join([*LABEL_GEOMETRY_HEADER, *label_geometry_rows(record)]))
+    print("\n".join(LABEL_GEOMETRY.lines(record)))
 
 
-def main() -> None:
-    parser = measurement_parser(__doc__.splitlines()[0], show=False)
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """``RUN_DIR``, ``--out`` and ``--labels``."""
+    add_measurement_arguments(parser, show=False)
     parser.add_argument("--labels", type=int, default=5000, help="accepted labels measured per seed")
-    args = parser.parse_args()
+
+
+def main(args: argparse.Namespace) -> None:
+    """Measure the run directory and print the table."""
     run_measurement(args, lambda a: measure(a.run_dir, a.labels), print_record,
                     same=("task", "run_key", "labels_per_seed"))
     if args.out:
         print(f"-> {args.out}")
-
-
-if __name__ == "__main__":
-    main()

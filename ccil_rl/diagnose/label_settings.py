@@ -1,6 +1,6 @@
 """Why do corrective labels help or not? Label coverage and quality against where BC actually drifts.
 
-``python scripts/diagnose_labels.py --task pendulum_cont --seed 0``
+``python -m ccil_rl.diagnose label_settings --task pendulum_cont --seed 0``
 
 On a development seed (never an evaluation seed) this trains the task's dynamics model and a BC policy with
 ``budget=default``, then measures
@@ -29,25 +29,29 @@ from omegaconf import OmegaConf  # noqa: E402
 from ccil_rl.config import register_configs  # noqa: E402
 from ccil_rl.data.demos import split_episodes  # noqa: E402
 from ccil_rl.labels.neighbours import nearest_rows  # noqa: E402
-from ccil_rl.pipeline import generate_labels, prepare_demonstrations, train_dynamics, train_policy  # noqa: E402
+from ccil_rl.run.stages import generate_labels, prepare_demonstrations, train_dynamics, train_policy  # noqa: E402
 from ccil_rl.tasks import get_task  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def quantiles(x: torch.Tensor) -> dict:
+    """Mean and 10th, 50th, 90th and 99th percentiles of ``x``."""
     q = torch.tensor([0.1, 0.5, 0.9, 0.99])
     return {"mean": float(x.mean()), **dict(zip(["p10", "p50", "p90", "p99"], x.float().quantile(q).tolist()))}
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The task, development seed, rollouts, demonstrations and output folder."""
     parser.add_argument("--task", default="pendulum_cont")
     parser.add_argument("--seed", type=int, default=0, help="a development seed")
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--demos", type=int, default=None, help="cap on the demonstrations (default: the task's count)")
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "diagnostics")
-    args = parser.parse_args()
+
+
+def main(args: argparse.Namespace) -> None:
+    """Train on the development seed, measure, write ``<task>.json`` and ``.png`` and print the medians."""
 
     register_configs()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
@@ -118,7 +122,3 @@ def main() -> None:
     fig.savefig(args.out / f"{task.name}.png", dpi=110)
     print(json.dumps({k: v.get("distance_std_units", {}).get("p50") for k, v in label_report.items()}, indent=1))
     print("BC drift", out["bc_rollouts"])
-
-
-if __name__ == "__main__":
-    main()

@@ -1,0 +1,100 @@
+"""Per-seed caching: the config hash and run key that finished results are filed under, and a seed's cache of
+intermediate artefacts, so a run killed at any point and started again with the same command continues where
+it stopped and writes the same ``results.json``.
+
+Everything a seed computes lives under ``RUN_DIR/cache/<config hash>-<demos fingerprint>/seed<N>/`` until the
+seed is finished — Trainer checkpoints of the dynamics models and policies, the labels, each evaluation; a
+changed config gets another key and never sees a stale artefact. Jobs that share a run directory take a file
+lock per seed (:func:`~ccil_rl.artifacts.file_lock`).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+from pathlib import Path
+from typing import Callable
+
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDict, TensorDictBase
+
+from ccil_rl.artifacts import load_tensors, read_json, save_tensors, write_json
+from ccil_rl.data.demos import fingerprint
+
+# config fields that do not change results
+NON_RESULT_FIELDS = ("progress", "resume", "seeds", "logger", "threads", "video", "checkpoint_every")
+# fields added after runs were cached, with the value that reproduces the behaviour from before they existed:
+# left out of the hash at that value, so finished seeds of earlier runs stay valid
+LATER_FIELDS = {("policy", "obs_std_eps"): 0.0}
+
+
+def short_hash(document: dict) -> str:
+    """16 hex digits of the SHA-256 of a JSON document (keys sorted): a key for cached artefacts."""
+    return hashlib.sha256(json.dumps(document, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def config_hash(cfg: DictConfig) -> str:
+    """The hash of the config fields that change results."""
+    container = OmegaConf.to_container(cfg, resolve=True)
+    for key in NON_RESULT_FIELDS:
+        container.pop(key, None)
+    for (group, key), earlier in LATER_FIELDS.items():
+        if container.get(group, {}).get(key, earlier) == earlier:
+            container.get(group, {}).pop(key, None)
+    return short_hash(container)
+
+
+def run_key(cfg: DictConfig, demos: TensorDictBase) -> str:
+    """``<config hash>-<demos fingerprint>``: what a finished seed's cache is keyed by."""
+    return f"{config_hash(cfg)}-{fingerprint(demos)}"
+
+
+def load_finished_seed(path: Path, digest: str) -> dict | None:
+    """A finished seed's record, if it was made under run key ``digest``."""
+    data = read_json(path)
+    return data if data is not None and data.get("config_hash") == digest else None
+
+
+class SeedCache:
+    """One seed's intermediate artefacts in ``directory`` (or nothing cached when ``directory`` is None)."""
+
+    def __init__(self, directory: Path | None) -> None:
+        self.directory = directory
+
+    def path(self, name: str) -> Path | None:
+        """Where an artefact (or a Trainer's checkpoints) named ``name`` lives; None without a cache."""
+        return self.directory / name if self.directory is not None else None
+
+    def get_or_compute_json(self, name: str, compute: Callable[[], dict]) -> dict:
+        """The JSON document stored as ``name``, or ``compute()`` stored there."""
+        path = self.path(f"{name}.json")
+        stored = read_json(path) if path is not None else None
+        if stored is not None:
+            return stored
+        document = compute()
+        if path is not None:
+            write_json(path, document)
+        return document
+
+    def get_or_compute_labels(
+        self, compute: Callable[[], tuple[TensorDictBase, dict]]
+    ) -> tuple[TensorDictBase, dict]:
+        """The labels and their figures stored in ``labels.pt``, or ``compute()`` stored there."""
+        path = self.path("labels.pt")
+        stored = load_tensors(path) if path is not None else None
+        if stored is not None:
+            return TensorDict(stored["labels"], batch_size=[stored["count"]]), stored["stats"]
+        labels, stats = compute()
+        if path is not None:
+            save_tensors(path, {"labels": labels.to_dict(), "count": labels.shape[0], "stats": stats})
+        return labels, stats
+
+    def clear(self) -> None:
+        """Drop the artefacts (and the run key's directory once it is empty)."""
+        if self.directory is None:
+            return
+        shutil.rmtree(self.directory, ignore_errors=True)
+        try:
+            self.directory.parent.rmdir()
+        except OSError:
+            pass  # other seeds of this config are still in progress, or it is already gone
