@@ -3,7 +3,8 @@
 The folder holds ``variants.json`` (``{variant: {"code": commit, "about": text, "command": template with
 {task} and {data}}}``) and, per variant and task, the run's ``results.json`` and ``seed<N>.json`` files
 (``<variant>/<task>/``). Writes ``README.md`` beside them: per task and variant, each method's mean return ± std
-over the seeds, CCIL − BC with its seed wins, the optimiser steps and the core-minutes the seeds took.
+over the seeds, CCIL − BC with its seed wins, the optimiser steps (BC / NoiseBC / CCIL) and the minutes the seeds'
+stages took (one thread each, on cores shared with other work: an upper bound on their cost).
 """
 from __future__ import annotations
 
@@ -30,7 +31,7 @@ def row(task: str, variant: str, results: dict) -> str:
     diff = "–" if comparison is None else f"{comparison['mean_difference']:+.4g} ({comparison['wins']}/{comparison['seeds']})"
     steps = " / ".join(str(methods[m]["per_seed"][0]["optim_steps"]) for m in METHODS if m in methods)
     minutes = results["timings_s"].get("seeds_total", results["timings_s"]["total"]) / 60
-    return f"| {task} | {variant} | {' | '.join(cells)} | {diff} | {steps} | {minutes:.0f} |"
+    return f"| {task} | {variant} | {len(results['seeds'])} | {' | '.join(cells)} | {diff} | {steps} | {minutes:.0f} |"
 
 
 def table(folder: Path) -> str:
@@ -42,8 +43,8 @@ def table(folder: Path) -> str:
     for name, v in variants.items():
         lines.append(f"- **{name}** (code `{v['code']}`): {v['about']}  \n  `{v['command']}`")
     names = " | ".join(m.display for m in METHODS.values())
-    lines += ["", "## Returns (mean ± std over seeds)", "", f"| task | variant | {names} | CCIL − BC (wins) | "
-              "optimiser steps | core-min |", "|---|---|" + "---|" * (len(METHODS) + 3)]
+    lines += ["", "## Returns (mean ± std over seeds)", "", f"| task | variant | seeds | {names} | CCIL − BC (wins) | "
+              "optimiser steps | minutes |", "|---|---|---|" + "---|" * (len(METHODS) + 3)]
     for task in tasks:
         for variant in variants:
             path = folder / variant / task / "results.json"
