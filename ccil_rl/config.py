@@ -15,8 +15,8 @@ from typing import Any, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
-from ccil_rl.errors import ConfigError
-from ccil_rl.methods import METHOD_NAMES as METHODS
+from ccil_rl.errors import check
+from ccil_rl.methods import METHOD_NAMES
 from ccil_rl.labels.labeler import INITS as LABEL_INITS, MODES, SOLVERS
 from ccil_rl.objectives.continuity import CONTINUITY, NoContinuity, continuity_node, make_continuity, unflatten_dynamics
 from ccil_rl.transforms import NOISE_MODES
@@ -151,7 +151,7 @@ class Config:
     budget: BudgetConfig = field(default_factory=BudgetConfig)
     robustness: RobustnessConfig = field(default_factory=RobustnessConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
-    methods: list[str] = field(default_factory=lambda: list(METHODS))
+    methods: list[str] = field(default_factory=lambda: list(METHOD_NAMES))
     seeds: Optional[list[int]] = None  # None: the budget's seeds
     progress: bool = True
     resume: bool = True  # reuse finished seeds of an earlier run in the same directory and config
@@ -182,11 +182,6 @@ def config_from_record(config: Any) -> DictConfig:
     return cfg
 
 
-def _check(condition: bool, field_name: str, expected: str, value: Any) -> None:
-    if not condition:
-        raise ConfigError(f"{field_name}: expected {expected}, got {value!r}")
-
-
 def validate_config(cfg: Any) -> None:
     """Range and choice checks that a type schema cannot express; raises :class:`ConfigError`.
 
@@ -194,68 +189,68 @@ def validate_config(cfg: Any) -> None:
     set to that option's node: settings the node carries for other options (a task's, for its own option) go.
     """
     d, lab, pol, nb, bud = cfg.dynamics, cfg.labels, cfg.policy, cfg.noisebc, cfg.budget
-    _check(cfg.data.source in DATA_SOURCES, "data.source", f"one of {DATA_SOURCES}", cfg.data.source)
-    _check(cfg.data.source not in ("npz", "release_pickle") or bool(cfg.data.path), "data.path",
+    check(cfg.data.source in DATA_SOURCES, "data.source", f"one of {DATA_SOURCES}", cfg.data.source)
+    check(cfg.data.source not in ("npz", "release_pickle") or bool(cfg.data.path), "data.path",
            f"a file path with data.source={cfg.data.source}", cfg.data.path)
-    _check(cfg.data.source not in ("minari", "d4rl") or bool(cfg.data.dataset_id), "data.dataset_id",
+    check(cfg.data.source not in ("minari", "d4rl") or bool(cfg.data.dataset_id), "data.dataset_id",
            f"a dataset name with data.source={cfg.data.source}", cfg.data.dataset_id)
-    _check(0 <= cfg.data.validation_fraction < 1, "data.validation_fraction", "a value in [0, 1)", cfg.data.validation_fraction)
+    check(0 <= cfg.data.validation_fraction < 1, "data.validation_fraction", "a value in [0, 1)", cfg.data.validation_fraction)
     d.continuity = continuity_node(make_continuity(d.continuity, "dynamics.continuity"))
-    _check(d.activation in ACTIVATIONS, "dynamics.activation", f"one of {ACTIVATIONS}", d.activation)
-    _check(pol.activation in ACTIVATIONS, "policy.activation", f"one of {ACTIVATIONS}", pol.activation)
+    check(d.activation in ACTIVATIONS, "dynamics.activation", f"one of {ACTIVATIONS}", d.activation)
+    check(pol.activation in ACTIVATIONS, "policy.activation", f"one of {ACTIVATIONS}", pol.activation)
     for name, value in (("dynamics.hidden", d.hidden), ("policy.hidden", pol.hidden)):
-        _check(len(value) > 0 and all(h > 0 for h in value), name, "a non-empty list of positive layer sizes", list(value))
+        check(len(value) > 0 and all(h > 0 for h in value), name, "a non-empty list of positive layer sizes", list(value))
     for name, value in (
         ("dynamics.lr", d.lr), ("policy.lr", pol.lr),
     ):
-        _check(value > 0, name, "a positive number", value)
+        check(value > 0, name, "a positive number", value)
     for name, value in (
         ("dynamics.weight_decay", d.weight_decay), ("dynamics.epochs", d.epochs), ("policy.epochs", pol.epochs),
         ("policy.obs_std_eps", pol.obs_std_eps),
         ("labels.action_noise", lab.action_noise), ("noisebc.sigma", nb.sigma),
         ("eval.observation_noise", cfg.eval.observation_noise), ("eval.action_noise", cfg.eval.action_noise),
     ):
-        _check(value >= 0, name, "a non-negative number", value)
+        check(value >= 0, name, "a non-negative number", value)
     for name, value in (
         ("dynamics.batch_size", d.batch_size), ("policy.batch_size", pol.batch_size),
         ("labels.num_draws", lab.num_draws), ("labels.max_iterations", lab.max_iterations),
         ("budget.eval_episodes", bud.eval_episodes),
     ):
-        _check(value >= 1, name, "an integer of at least 1", value)
+        check(value >= 1, name, "an integer of at least 1", value)
     sel = d.selection
-    _check(sel.mode in ("fixed", "bound"), "dynamics.selection.mode", "'fixed' or 'bound'", sel.mode)
-    _check(sel.mode == "fixed" or bool(sel.include_unconstrained or (sel.lipschitz and sel.penalty_weight and sel.sampling_sigma)),
+    check(sel.mode in ("fixed", "bound"), "dynamics.selection.mode", "'fixed' or 'bound'", sel.mode)
+    check(sel.mode == "fixed" or bool(sel.include_unconstrained or (sel.lipschitz and sel.penalty_weight and sel.sampling_sigma)),
            "dynamics.selection", "at least one candidate", dict(sel))
-    _check(sel.max_steps is None or sel.max_steps >= 1, "dynamics.selection.max_steps", "a positive integer or null", sel.max_steps)
-    _check(not sel.retrain or sel.max_steps is not None, "dynamics.selection.retrain",
+    check(sel.max_steps is None or sel.max_steps >= 1, "dynamics.selection.max_steps", "a positive integer or null", sel.max_steps)
+    check(not sel.retrain or sel.max_steps is not None, "dynamics.selection.retrain",
            "false unless dynamics.selection.max_steps caps the candidates (uncapped, the chosen one is already fully trained)",
            sel.retrain)
-    _check(lab.mode in MODES, "labels.mode", f"one of {MODES}", lab.mode)
-    _check(lab.solver in SOLVERS, "labels.solver", f"one of {SOLVERS}", lab.solver)
-    _check(lab.init in LABEL_INITS, "labels.init", f"one of {LABEL_INITS}", lab.init)
-    _check(pol.epochs_over in EPOCHS_OVER, "policy.epochs_over", f"one of {EPOCHS_OVER}", pol.epochs_over)
-    _check(lab.dynamics in ("learned", "true"), "labels.dynamics", "'learned' or 'true'", lab.dynamics)
-    _check(lab.tolerance > 0, "labels.tolerance", "a positive number (ε_opt)", lab.tolerance)
-    _check(lab.max_distance is None or lab.max_distance >= 0, "labels.max_distance", "a non-negative number or null (ε_rej)", lab.max_distance)
-    _check(lab.error_quantile is None or 0 <= lab.error_quantile <= 1, "labels.error_quantile", "a value in [0, 1] or null", lab.error_quantile)
-    _check(pol.expert_fraction is None or 0 < pol.expert_fraction < 1, "policy.expert_fraction", "a value in (0, 1) or null", pol.expert_fraction)
-    _check(nb.mode in NOISE_MODES, "noisebc.mode", f"one of {NOISE_MODES}", nb.mode)
-    _check(cfg.eval.observation_noise <= 1 and cfg.eval.action_noise <= 1, "eval.observation_noise/action_noise", "values in [0, 1]", (cfg.eval.observation_noise, cfg.eval.action_noise))
-    _check(len(cfg.methods) > 0 and all(m in METHODS for m in cfg.methods), "methods", f"a non-empty list drawn from {METHODS}", list(cfg.methods))
+    check(lab.mode in MODES, "labels.mode", f"one of {MODES}", lab.mode)
+    check(lab.solver in SOLVERS, "labels.solver", f"one of {SOLVERS}", lab.solver)
+    check(lab.init in LABEL_INITS, "labels.init", f"one of {LABEL_INITS}", lab.init)
+    check(pol.epochs_over in EPOCHS_OVER, "policy.epochs_over", f"one of {EPOCHS_OVER}", pol.epochs_over)
+    check(lab.dynamics in ("learned", "true"), "labels.dynamics", "'learned' or 'true'", lab.dynamics)
+    check(lab.tolerance > 0, "labels.tolerance", "a positive number (ε_opt)", lab.tolerance)
+    check(lab.max_distance is None or lab.max_distance >= 0, "labels.max_distance", "a non-negative number or null (ε_rej)", lab.max_distance)
+    check(lab.error_quantile is None or 0 <= lab.error_quantile <= 1, "labels.error_quantile", "a value in [0, 1] or null", lab.error_quantile)
+    check(pol.expert_fraction is None or 0 < pol.expert_fraction < 1, "policy.expert_fraction", "a value in (0, 1) or null", pol.expert_fraction)
+    check(nb.mode in NOISE_MODES, "noisebc.mode", f"one of {NOISE_MODES}", nb.mode)
+    check(cfg.eval.observation_noise <= 1 and cfg.eval.action_noise <= 1, "eval.observation_noise/action_noise", "values in [0, 1]", (cfg.eval.observation_noise, cfg.eval.action_noise))
+    check(len(cfg.methods) > 0 and all(m in METHOD_NAMES for m in cfg.methods), "methods", f"a non-empty list drawn from {METHOD_NAMES}", list(cfg.methods))
     seeds = cfg.seeds if cfg.seeds is not None else bud.seeds
-    _check(len(seeds) > 0 and len(set(seeds)) == len(seeds), "seeds", "a non-empty list of distinct integers", list(seeds))
-    _check(bud.max_dynamics_steps is None or bud.max_dynamics_steps >= 1, "budget.max_dynamics_steps", "a positive integer or null", bud.max_dynamics_steps)
-    _check(bud.max_policy_steps is None or bud.max_policy_steps >= 1, "budget.max_policy_steps", "a positive integer or null", bud.max_policy_steps)
-    _check(cfg.task.demos is None or cfg.task.demos >= 1, "task.demos", "a positive integer or null", cfg.task.demos)
-    _check(bud.max_episode_steps is None or bud.max_episode_steps >= 2, "budget.max_episode_steps", "an integer of at least 2 or null", bud.max_episode_steps)
-    _check(bud.validation_episodes >= 0, "budget.validation_episodes", "a non-negative integer", bud.validation_episodes)
-    _check(bud.demos is None or bud.demos >= 1, "budget.demos", "a positive integer or null", bud.demos)
-    _check(cfg.logger.backend in ("csv", "tensorboard", "wandb", "none"), "logger.backend", "csv, tensorboard, wandb or none", cfg.logger.backend)
-    _check(cfg.threads is None or cfg.threads >= 1, "threads", "a positive integer or null", cfg.threads)
+    check(len(seeds) > 0 and len(set(seeds)) == len(seeds), "seeds", "a non-empty list of distinct integers", list(seeds))
+    check(bud.max_dynamics_steps is None or bud.max_dynamics_steps >= 1, "budget.max_dynamics_steps", "a positive integer or null", bud.max_dynamics_steps)
+    check(bud.max_policy_steps is None or bud.max_policy_steps >= 1, "budget.max_policy_steps", "a positive integer or null", bud.max_policy_steps)
+    check(cfg.task.demos is None or cfg.task.demos >= 1, "task.demos", "a positive integer or null", cfg.task.demos)
+    check(bud.max_episode_steps is None or bud.max_episode_steps >= 2, "budget.max_episode_steps", "an integer of at least 2 or null", bud.max_episode_steps)
+    check(bud.validation_episodes >= 0, "budget.validation_episodes", "a non-negative integer", bud.validation_episodes)
+    check(bud.demos is None or bud.demos >= 1, "budget.demos", "a positive integer or null", bud.demos)
+    check(cfg.logger.backend in ("csv", "tensorboard", "wandb", "none"), "logger.backend", "csv, tensorboard, wandb or none", cfg.logger.backend)
+    check(cfg.threads is None or cfg.threads >= 1, "threads", "a positive integer or null", cfg.threads)
     rob = cfg.robustness
-    _check(len(rob.levels) > 0 and all(0.0 <= level <= 1.0 for level in rob.levels), "robustness.levels",
+    check(len(rob.levels) > 0 and all(0.0 <= level <= 1.0 for level in rob.levels), "robustness.levels",
            "a non-empty list of perturbation sizes in [0, 1]", list(rob.levels))
-    _check(len(rob.kick_levels) > 0 and all(level >= 0 for level in rob.kick_levels), "robustness.kick_levels",
+    check(len(rob.kick_levels) > 0 and all(level >= 0 for level in rob.kick_levels), "robustness.kick_levels",
            "a non-empty list of non-negative impulse sizes", list(rob.kick_levels))
-    _check(rob.episodes >= 1, "robustness.episodes", "a positive number of episodes", rob.episodes)
-    _check(cfg.checkpoint_every >= 1, "checkpoint_every", "a positive number of optimiser steps", cfg.checkpoint_every)
+    check(rob.episodes >= 1, "robustness.episodes", "a positive number of episodes", rob.episodes)
+    check(cfg.checkpoint_every >= 1, "checkpoint_every", "a positive number of optimiser steps", cfg.checkpoint_every)

@@ -1,4 +1,7 @@
 """User-facing errors: raised for bad input or a failed stage, reported as one line by the command line."""
+from __future__ import annotations
+
+from typing import Any
 
 
 class CCILError(Exception):
@@ -19,3 +22,9 @@ class TrainingError(CCILError):
 
 class SavedRunError(CCILError):
     """A finished run directory that lacks, or contradicts, what a measurement on its saved files needs."""
+
+
+def check(condition: bool, field: str, expected: str, value: Any) -> None:
+    """A one-line :class:`ConfigError` ``<field>: expected <expected>, got <value>`` unless ``condition``."""
+    if not condition:
+        raise ConfigError(f"{field}: expected {expected}, got {value!r}")

@@ -10,23 +10,19 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import sys
 from pathlib import Path
 
 from ccil_rl.methods import METHODS
 
 
-def _cell(values: list[float]) -> str:
-    if not values:
-        return "–"
-    spread = statistics.stdev(values) if len(values) > 1 else 0.0
-    return f"{statistics.fmean(values):.4g} ± {spread:.2g}"
+def _cell(method: dict) -> str:
+    return f"{method['return_mean']:.4g} ± {method['return_std']:.2g}"
 
 
 def row(task: str, variant: str, results: dict) -> str:
     methods = results["methods"]
-    cells = [_cell([p["return_mean"] for p in methods[m]["per_seed"]]) if m in methods else "–" for m in METHODS]
+    cells = [_cell(methods[m]) if m in methods else "–" for m in METHODS]
     comparison = results["comparisons"].get("ccil_vs_bc")
     diff = "–" if comparison is None else f"{comparison['mean_difference']:+.4g} ({comparison['wins']}/{comparison['seeds']})"
     steps = " / ".join(str(methods[m]["per_seed"][0]["optim_steps"]) for m in METHODS if m in methods)

@@ -18,9 +18,10 @@ COLLECTION_OVERHEAD = 2.6  # peak memory while collecting, over the rollout's by
 
 
 def rollout_bytes_per_step(env: EnvBase) -> float:
-    """Bytes one step of one episode takes in a rollout of ``env`` (from a two-step probe of its first row)."""
-    probe = env.rollout(2, break_when_any_done=False)
-    return probe.bytes() / probe.numel()
+    """Bytes one step of one episode takes in a rollout of ``env``: its spec's placeholder step (every entry a
+    step writes, ``next`` included), so nothing is stepped and no random number is drawn."""
+    step = env.fake_tensordict()
+    return step.bytes() / step.numel()
 
 
 def available_memory() -> int | None:

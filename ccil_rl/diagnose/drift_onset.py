@@ -34,7 +34,7 @@ from tensordict import TensorDictBase  # noqa: E402
 from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from ccil_rl.config import METHODS  # noqa: E402
+from ccil_rl.methods import METHOD_NAMES  # noqa: E402
 from ccil_rl.evaluation import alive_steps, perturbed_env  # noqa: E402
 from ccil_rl.labels.neighbours import nearest_rows  # noqa: E402
 from ccil_rl.measure_cli import add_measurement_arguments, run_measurement  # noqa: E402
@@ -43,7 +43,7 @@ from ccil_rl.report.names import NAMES  # noqa: E402
 from ccil_rl.report.plots import save_figure  # noqa: E402
 from ccil_rl.saved_runs import load_run_directory, load_saved_policy, run_identity, saved_seeds  # noqa: E402
 
-ROLES = ("expert", *METHODS)
+ROLES = ("expert", *METHOD_NAMES)
 CHUNK = 256  # visited states per exact distance block
 
 

@@ -15,13 +15,13 @@ import statistics
 import sys
 from pathlib import Path
 
-from ccil_rl.config import METHODS
+from ccil_rl.methods import METHOD_NAMES
 
 
 def tails(seed_records: list[dict], below: float) -> dict[str, dict]:
     """Per method: episodes, median episode return, share of episodes below ``below``, seeds with any."""
     out = {}
-    for method in ("expert", *METHODS):
+    for method in ("expert", *METHOD_NAMES):
         evaluations = [r.get("expert") if method == "expert" else r["methods"].get(method) for r in seed_records]
         per_seed = [e["returns"] for e in evaluations if e and e.get("returns")]
         if not per_seed:

@@ -27,7 +27,7 @@ import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm import tqdm
 
-from ccil_rl.config import METHODS
+from ccil_rl.methods import METHOD_NAMES
 from ccil_rl.diagnose.records import LABEL_REACH
 from ccil_rl.evaluation import alive_steps, episode_returns, perturbed_env
 from ccil_rl.errors import SavedRunError
@@ -76,7 +76,7 @@ def largest_input_offsets(record: dict, count: int = 3) -> list[str]:
     seeds = [p for p in record["per_seed"].values() if "expert_mean" in p]
     expert = torch.tensor([p["expert_mean"] for p in seeds]).mean(0) * scale if seeds else None
     lines = []
-    for method in METHODS:
+    for method in METHOD_NAMES:
         rows = [p["methods"][method] for p in seeds if method in p["methods"]]
         if rows:
             offset = torch.tensor([r["input_offset_p50"] for r in rows]).mean(0)
@@ -125,7 +125,7 @@ def measure(args: argparse.Namespace) -> dict:
             raise SavedRunError(f"seed {seed} accepted no labels: there is no reach to measure")
         generator = torch.Generator().manual_seed(seed)
         visited, returns = {}, {}
-        for method in METHODS:
+        for method in METHOD_NAMES:
             path = args.run_dir / f"seed{seed}_{method}.pt"
             if not path.exists():
                 continue

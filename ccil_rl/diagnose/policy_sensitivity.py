@@ -23,7 +23,7 @@ from pathlib import Path
 import torch
 from torch.func import jacrev, vmap
 
-from ccil_rl.config import METHODS
+from ccil_rl.methods import METHOD_NAMES
 from ccil_rl.diagnose.records import POLICY_SENSITIVITY
 from ccil_rl.measure_cli import add_measurement_arguments, run_measurement
 from ccil_rl.saved_runs import load_run_directory, load_saved_policy, run_identity, saved_seeds
@@ -61,7 +61,7 @@ def measure(run_dir: Path, count: int) -> dict:
         per_seed[str(seed)] = {m: sensitivity(policy_net(run_dir / f"seed{seed}_{m}.pt", cfg, task, observations),
                                               states, levels, task.action_low, task.action_high,
                                               torch.Generator().manual_seed(seed))
-                               for m in METHODS if (run_dir / f"seed{seed}_{m}.pt").exists()}
+                               for m in METHOD_NAMES if (run_dir / f"seed{seed}_{m}.pt").exists()}
     return {**run_identity(cfg, task, demos), "states": int(states.shape[0]),
             "observation_levels": levels, "seeds": seeds, "per_seed": per_seed}
 

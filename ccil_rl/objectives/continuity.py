@@ -49,7 +49,7 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 from torch import nn
 
-from ccil_rl.errors import ConfigError
+from ccil_rl.errors import ConfigError, check
 from ccil_rl.modules.lipschitz import SpectralProjection, linear_layers, linearize_mlp, power_iteration_norm
 from ccil_rl.modules.slack import SlackNetwork
 
@@ -58,12 +58,6 @@ if TYPE_CHECKING:
     from ccil_rl.objectives.dynamics import DynamicsLoss
 
 PATH = "dynamics.continuity"
-
-
-def check(condition: bool, path: str, expected: str, value: Any) -> None:
-    """A one-line :class:`ConfigError` ``<path>: expected <expected>, got <value>`` unless ``condition``."""
-    if not condition:
-        raise ConfigError(f"{path}: expected {expected}, got {value!r}")
 
 
 @dataclass

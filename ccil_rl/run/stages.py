@@ -73,10 +73,8 @@ def prepare_demonstrations(cfg: DictConfig, task: TaskSpec) -> TensorDictBase:
         )
         return select_episodes(demos, min(count, int(demos["episode"].unique().numel())))
     steps = episode_steps(cfg, task)
-    probe = task.make_env(1, cfg.data.seed)  # its own env: probing the collecting one would draw from its seed
-    memory.check_demonstrations_fit(count, steps, memory.rollout_bytes_per_step(probe), available=memory.available_memory())
-    probe.close()
     env = task.make_env(count, cfg.data.seed)
+    memory.check_demonstrations_fit(count, steps, memory.rollout_bytes_per_step(env), available=memory.available_memory())
     demos = collect_demonstrations(env, task.make_expert(), count, steps,
                                    success_fn=task.success_fn, only_successful=task.successful_demos_only)
     env.close()
