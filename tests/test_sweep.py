@@ -1,4 +1,4 @@
-"""Sweeps: Hydra multiruns on the joblib and submitit-local launchers, cluster launcher configs, aggregation."""
+"""Sweeps: Hydra multiruns on the joblib, submitit-local and Ray launchers, cluster launcher configs, aggregation."""
 from __future__ import annotations
 
 import json
@@ -77,6 +77,29 @@ def test_submitit_local_multirun_reports_a_failed_job_and_keeps_the_others(tmp_p
     (conf,) = summary["configurations"]
     assert conf["seeds"] == [0, 1]
     assert "failed: " in result.stderr and "1 configuration(s) from 2 finished job(s); 2 failed" in result.stdout
+
+
+def _figures(results: dict) -> dict:
+    """What a sweep's aggregate reports, without the parts that name machines, jobs or seconds."""
+    return {k: v for k, v in results.items() if k not in ("environment", "timings_s", "jobs")}
+
+
+@pytest.mark.slow
+def test_ray_launcher_multirun_aggregates_as_joblib_does(joblib_sweep, tmp_path):
+    """The sweep runs unchanged on the Ray launcher: two jobs as Ray tasks on a local Ray instance that the
+    launcher starts (``ray.init`` without an address), aggregated to the same figures as the joblib jobs."""
+    pytest.importorskip("ray")
+    sweep_dir = tmp_path / "ray"
+    proc = multirun(sweep_dir, "hydra/launcher=ray_cluster", "hydra.launcher.ray.init.address=null",
+                    "+hydra.launcher.ray.init.num_cpus=2", "+hydra.launcher.ray.init.include_dashboard=false",
+                    "hydra.launcher.ray.remote.num_cpus=1", "task=pendulum_cont", "seeds=[0],[1]")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    (ray_conf,) = aggregate_sweep(sweep_dir)["configurations"]
+    joblib_conf = next(c for c in aggregate_sweep(joblib_sweep)["configurations"] if c["task"] == "pendulum_cont")
+    ray_results = json.loads((sweep_dir / ray_conf["results"]).read_text())
+    joblib_results = json.loads((joblib_sweep / joblib_conf["results"]).read_text())
+    assert ray_results["seeds"] == [0, 1]
+    assert _figures(ray_results) == _figures(joblib_results)
 
 
 @pytest.mark.parametrize("launcher,target", [
