@@ -75,7 +75,7 @@ def test_ant_observation_has_27_values_without_contact_forces():
     assert get_task("ant").obs_dim == 27
     assert "leaves out the contact forces" in get_task("ant").description
     oracle = MujocoOracle("ant")
-    assert oracle.env.observation_space.shape == (27,) and oracle.hidden == 2  # the torso's x and y
+    assert oracle.obs_dim == 27 and oracle.hidden == 2  # the torso's x and y
 
 
 def test_ant_expert_trained_with_contact_forces_acts_on_the_27_values():

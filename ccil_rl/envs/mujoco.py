@@ -8,6 +8,8 @@ the contact forces (27 values), as they were in effect in the paper's D4RL data 
 from __future__ import annotations
 
 import gymnasium as gym
+import mujoco
+import mujoco.rollout
 import numpy as np
 import torch
 from torchrl.envs import DoubleToFloat, EnvBase, SelectTransform, TransformedEnv
@@ -26,6 +28,7 @@ GYM_IDS = {
 GYM_KWARGS = {"ant": {"include_cfrc_ext_in_observation": False}}
 DIMS = {"hopper": (11, 3), "halfcheetah": (17, 6), "ant": (27, 8), "walker2d": (17, 6)}
 EPISODE_STEPS = 1000
+FULL_PHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
 
 
 class DropInfo(gym.Wrapper):
@@ -67,34 +70,55 @@ class MujocoOracle:
     The v5 observations hold ``qpos`` without the torso's x (and, for Ant, y) position, then ``qvel``; the
     omitted positions do not change the dynamics, so setting the simulator to ``(0, obs)`` and stepping it
     gives the true next observation. Hopper and Walker2d clip the observed velocities to ±10: a row with a
-    velocity at the clip does not determine the state, and its next observation is NaN (unknown). One row at
-    a time on one env (no gradients): used for oracle label errors, where the learned model is checked
-    against the truth at generated states.
+    velocity at the clip does not determine the state, and its next observation is NaN (unknown), as is that
+    of a row with a non-finite value. All rows go through MuJoCo's C loop at once (``mujoco.rollout``, the
+    env's ``frame_skip`` steps at constant control), each from a fresh ``MjData``: the constraint solver starts
+    cold, so a row's truth does not depend on the rows before it. The result equals gymnasium's ``step`` after
+    ``set_state`` with a zeroed ``qacc_warmstart``. No gradients; used for oracle label errors and the label
+    certificates' finite differences, where the learned model is checked against the truth.
     """
 
     VELOCITY_CLIP = {"hopper": 10.0, "walker2d": 10.0}
 
-    def __init__(self, task: str) -> None:
+    def __init__(self, task: str, threads: int = 1) -> None:
         if task not in GYM_IDS:
             raise ConfigError(f"mujoco task '{task}' unknown; known: {', '.join(GYM_IDS)}")
-        self.env = make_gym_env(task).unwrapped
-        self.env.reset(seed=0)
-        model = self.env.model
-        self.nq, self.nv = model.nq, model.nv
-        # positions left out of the observation (the observation is the rest of qpos, then qvel)
-        self.hidden = self.nq + self.nv - self.env.observation_space.shape[0]
+        if threads < 1:
+            raise ConfigError(f"threads must be >= 1, got {threads}")
+        env = make_gym_env(task).unwrapped
+        structure = env.observation_structure
+        if structure.get("cfrc_ext", 0):
+            raise ConfigError(f"the {task} oracle cannot form contact forces: keep include_cfrc_ext_in_observation=False")
+        self.model, self.frame_skip = env.model, env.frame_skip
+        self.hidden, self._split = structure["skipped_qpos"], structure["qpos"]
+        self.obs_dim = self._split + structure["qvel"]
         self.velocity_clip = self.VELOCITY_CLIP.get(task)
+        self.data = [mujoco.MjData(self.model) for _ in range(threads)]
+        # where the observed positions and the velocities sit in a full physics state (time, qpos, qvel, ...)
+        qpos = mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_TIME.value)
+        qvel = qpos + self.model.nq
+        self._seen_qpos, self._qvel = slice(qpos + self.hidden, qvel), slice(qvel, qvel + self.model.nv)
+        self._template = np.empty(mujoco.mj_stateSize(self.model, FULL_PHYSICS))
+        mujoco.mj_getState(self.model, self.data[0], self._template, FULL_PHYSICS)
+        self._template[qpos:qpos + self.hidden] = 0.0
 
     def __call__(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         obs = observation.detach().double().cpu().numpy().reshape(-1, observation.shape[-1])
-        act = action.detach().cpu().numpy().reshape(-1, action.shape[-1])
-        visible = self.nq - self.hidden
-        out = np.empty((obs.shape[0], self.env.observation_space.shape[0]), dtype=np.float32)
-        for i in range(obs.shape[0]):
-            qvel = obs[i, visible:visible + self.nv]
-            if self.velocity_clip is not None and np.abs(qvel).max() >= self.velocity_clip - 1e-6:
-                out[i] = np.nan
-                continue
-            self.env.set_state(np.concatenate((np.zeros(self.hidden), obs[i, :visible])), qvel)
-            out[i] = self.env.step(act[i])[0]
-        return torch.from_numpy(out).reshape(*observation.shape[:-1], -1)
+        act = action.detach().double().cpu().numpy().reshape(-1, action.shape[-1])
+        determined = np.isfinite(obs).all(1) & np.isfinite(act).all(1)
+        if self.velocity_clip is not None:
+            determined &= np.abs(obs[:, self._split:]).max(1) < self.velocity_clip - 1e-6
+        out = np.full((obs.shape[0], self.obs_dim), np.nan, dtype=np.float32)
+        if determined.any():
+            out[determined] = self._step(obs[determined], act[determined])
+        return torch.from_numpy(out).reshape(*observation.shape[:-1], self.obs_dim)
+
+    def _step(self, obs: np.ndarray, act: np.ndarray) -> np.ndarray:
+        """Next observations of determined rows: ``frame_skip`` MuJoCo steps from ``(0, obs)`` under ``act``."""
+        initial = np.tile(self._template, (obs.shape[0], 1))
+        initial[:, self._seen_qpos], initial[:, self._qvel] = obs[:, :self._split], obs[:, self._split:]
+        state, _ = mujoco.rollout.rollout(self.model, self.data, initial, act[:, None, :], nstep=self.frame_skip)
+        velocity = state[:, -1, self._qvel]
+        if self.velocity_clip is not None:
+            velocity = np.clip(velocity, -self.velocity_clip, self.velocity_clip)
+        return np.concatenate((state[:, -1, self._seen_qpos], velocity), axis=1)
