@@ -1,7 +1,10 @@
-"""Structured configs (Hydra/OmegaConf schemas) and value checks.
+"""Structured configs (Hydra/OmegaConf schemas), each field declared with its contract, and value checks.
 
-The schema rejects unknown keys and wrongly typed values when Hydra composes the config; the
-:func:`validate_config` checks ranges and choices and raises a one-line :class:`ConfigError`.
+The schema rejects unknown keys and wrongly typed values when Hydra composes the config. Every field is a
+:func:`~ccil_rl.config_fields.setting`: its doc, its range or choice rule and whether it affects results sit with
+it. :func:`validate_config` applies the rules (a one-line :class:`ConfigError`) and then the checks that relate
+several fields; :func:`~ccil_rl.run.cache.config_hash` and ``docs/config.md`` (:mod:`ccil_rl.config_docs`) read
+the same declarations.
 
 ``dynamics.continuity`` is the node of one continuity option (:mod:`ccil_rl.objectives.continuity`): the
 ``dynamics/continuity`` group picks it, :func:`register_configs` stores each registered option's fields and
@@ -9,12 +12,15 @@ defaults for its YAML, and :func:`validate_config` checks it with the option's o
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
+from ccil_rl.config_fields import (
+    at_least, group, interval, non_empty_list, non_negative, one_of, optional, positive, setting, walk,
+)
 from ccil_rl.errors import check
 from ccil_rl.methods import METHOD_NAMES
 from ccil_rl.labels.labeler import INITS as LABEL_INITS, MODES, SOLVERS
@@ -24,140 +30,198 @@ from ccil_rl.transforms import NOISE_MODES
 ACTIVATIONS = ("relu", "tanh", "elu")
 EPOCHS_OVER = ("training_set", "expert_data")
 DATA_SOURCES = ("expert", "npz", "d4rl_paper", "release_pickle", "minari", "d4rl")
+LOGGER_BACKENDS = ("csv", "tensorboard", "wandb", "none")
+
+POSITIVE = positive()
+NON_NEGATIVE = non_negative()
+AT_LEAST_1 = at_least(1)
+POSITIVE_INT = at_least(1, "a positive integer")
+LAYER_SIZES = non_empty_list(lambda h: h > 0, "a non-empty list of positive layer sizes", 0)
 
 
 @dataclass
 class TaskConfig:
-    name: str = MISSING
-    demos: Optional[int] = None  # None: the task's demonstration count (appendix Table 3)
+    name: str = setting(MISSING, "the task (a key of ccil_rl.tasks.TASKS; conf/task/<name>.yaml sets the rest)")
+    demos: Optional[int] = setting(None, "demonstration episodes; null: the task's count (appendix Table 3)",
+                                   optional(POSITIVE_INT))
 
 
 @dataclass
 class DataConfig:
-    source: str = "expert"  # expert: collect with the task's expert; npz: load data.path; d4rl_paper: the paper's data
-    path: Optional[str] = None
-    dataset_id: Optional[str] = None  # minari / d4rl: the dataset's name (e.g. mujoco/hopper/expert-v0, hopper-expert-v2)
-    root: Optional[str] = None  # d4rl: TorchRL's dataset cache folder (default ~/.cache/torchrl/d4rl)
-    evaluate_expert: bool = True  # False where the task's expert is not the demonstrator (e.g. d4rl_paper)
-    seed: int = 0  # seed of the demonstration rollouts
-    validation_fraction: float = 0.1  # episodes held out to measure the dynamics model's error
+    source: str = setting("expert", "where the demonstrations come from: expert (collected with the task's expert), "
+                          "npz or release_pickle (data.path), d4rl_paper (the paper's data), minari or d4rl "
+                          "(data.dataset_id)", one_of(DATA_SOURCES))
+    path: Optional[str] = setting(None, "the demonstrations file; required with data.source=npz or release_pickle")
+    dataset_id: Optional[str] = setting(None, "minari / d4rl: the dataset's name (e.g. mujoco/hopper/expert-v0, "
+                                        "hopper-expert-v2); required with those sources")
+    root: Optional[str] = setting(None, "d4rl: TorchRL's dataset cache folder (null: ~/.cache/torchrl/d4rl)")
+    evaluate_expert: bool = setting(True, "evaluate the task's expert beside the methods; false where it is not the "
+                                    "demonstrator (e.g. d4rl_paper)")
+    seed: int = setting(0, "env seed of the expert's demonstration rollouts")
+    validation_fraction: float = setting(0.1, "share of the episodes held out to measure the dynamics model's "
+                                         "error", interval(0, 1, open_high=True))
 
 
 @dataclass
 class DynamicsSelectionConfig:
-    mode: str = "fixed"  # fixed: the configured model; bound: the candidate with the smallest error bound (D.3)
-    lipschitz: list[float] = field(default_factory=lambda: [2.0, 3.0, 5.0, 10.0])  # L̄ grid
-    penalty_weight: list[float] = field(default_factory=lambda: [0.3, 0.5])  # λ grid
-    sampling_sigma: list[float] = field(default_factory=lambda: [1e-4, 3e-4, 5e-4])  # σ grid
-    include_unconstrained: bool = True
-    max_steps: Optional[int] = None  # optimiser steps per candidate (on top of the budget's cap)
-    retrain: bool = False  # after choosing on capped candidates, train the chosen one with the budget's steps
+    mode: str = setting("fixed", "fixed: the configured model; bound: the candidate with the smallest error bound "
+                        "(appendix D.3)", one_of(("fixed", "bound"), "'fixed' or 'bound'"))
+    lipschitz: list[float] = setting([2.0, 3.0, 5.0, 10.0], "the candidates' sampling-penalty Lipschitz targets L̄")
+    penalty_weight: list[float] = setting([0.3, 0.5], "the candidates' penalty weights λ")
+    sampling_sigma: list[float] = setting([1e-4, 3e-4, 5e-4], "the candidates' perturbation sizes σ")
+    include_unconstrained: bool = setting(True, "add a model without a continuity penalty to the candidates "
+                                          "(mode=bound needs at least one candidate)")
+    max_steps: Optional[int] = setting(None, "optimiser steps per candidate (on top of the budget's cap); null: "
+                                       "uncapped", optional(POSITIVE_INT))
+    retrain: bool = setting(False, "after choosing on capped candidates, train the chosen one with the budget's "
+                            "steps; needs dynamics.selection.max_steps")
 
 
 @dataclass
 class DynamicsConfig:
-    # the continuity option's node: name and its settings (conf/dynamics/continuity/<name>.yaml; the fields and
-    # defaults of its class in ccil_rl.objectives.continuity). Untyped here, so that a task's settings for its
-    # own option may sit beside another option chosen on the command line (validate_config drops them).
-    continuity: Any = field(default_factory=lambda: continuity_node(NoContinuity()))
-    hidden: list[int] = field(default_factory=lambda: [512, 512])
-    activation: str = "relu"
-    epochs: float = 100
-    batch_size: int = 512
-    lr: float = 1e-3
-    weight_decay: float = 1e-5
-    selection: DynamicsSelectionConfig = field(default_factory=DynamicsSelectionConfig)
+    # Untyped, so that a task's settings for its own option may sit beside another option chosen on the command
+    # line (validate_config drops them).
+    continuity: Any = setting(continuity_node(NoContinuity()), "the continuity option: name and its settings "
+                              "(conf/dynamics/continuity/<name>.yaml; the fields of its class in "
+                              "ccil_rl.objectives.continuity)")
+    hidden: list[int] = setting([512, 512], "hidden layer sizes of the residual dynamics network", LAYER_SIZES)
+    activation: str = setting("relu", "activation of the dynamics network", one_of(ACTIVATIONS))
+    epochs: float = setting(100, "passes over the training episodes' transitions (optimiser steps = "
+                            "ceil(epochs · transitions / batch_size), capped by the budget)", NON_NEGATIVE)
+    batch_size: int = setting(512, "transitions per optimiser step", AT_LEAST_1)
+    lr: float = setting(1e-3, "learning rate of the dynamics model's optimiser", POSITIVE)
+    weight_decay: float = setting(1e-5, "weight decay of the dynamics model's optimiser", NON_NEGATIVE)
+    selection: DynamicsSelectionConfig = group(DynamicsSelectionConfig, "model selection among candidate "
+                                               "dynamics models (appendix D.3)")
 
 
 @dataclass
 class LabelsConfig:
-    mode: str = "disturbed_action"
-    solver: str = "explicit"
-    # where the solvers start, and so where the explicit solver evaluates f: target (the state the label must
-    # reach: s*_t for BackTrack, s*_{t+1} for DisturbedAction, the release's backward Euler) or expert_state (s*_t)
-    init: str = "target"
-    dynamics: str = "learned"  # learned: the trained model; true: the task's true_dynamics (Algorithm 2)
-    num_draws: int = 20
-    action_noise: float = 1e-5
-    tolerance: float = 1e-5
-    max_iterations: int = 50
-    max_distance: Optional[float] = None  # ε_rej
-    error_quantile: Optional[float] = None
+    mode: str = setting("disturbed_action", "the labels: backtrack (BackTrack) or disturbed_action "
+                        "(DisturbedAction)", one_of(MODES))
+    solver: str = setting("explicit", "root finder: explicit (one fixed-point step), fixed_point (iterated to the "
+                          "root) or newton", one_of(SOLVERS))
+    init: str = setting("target", "where the solvers start, and so where the explicit solver evaluates f: target "
+                        "(the state the label must reach: s*_t for BackTrack, s*_{t+1} for DisturbedAction, the "
+                        "release's backward Euler) or expert_state (s*_t)", one_of(LABEL_INITS))
+    dynamics: str = setting("learned", "learned: the trained model; true: the task's true_dynamics (Algorithm 2)",
+                            one_of(("learned", "true"), "'learned' or 'true'"))
+    num_draws: int = setting(20, "DisturbedAction: action draws per expert transition", AT_LEAST_1)
+    action_noise: float = setting(1e-5, "DisturbedAction: δ, the std of the action disturbance", NON_NEGATIVE)
+    tolerance: float = setting(1e-5, "ε_opt: the root-residual norm under which an implicit solver's root counts "
+                               "as converged", positive("a positive number (ε_opt)"))
+    max_iterations: int = setting(50, "iterations of the implicit solvers", AT_LEAST_1)
+    max_distance: Optional[float] = setting(None, "ε_rej: labels farther than this from the expert state are "
+                                            "rejected; null: no limit",
+                                            optional(NON_NEGATIVE, "a non-negative number or null (ε_rej)"))
+    error_quantile: Optional[float] = setting(None, "keep only labels whose estimated label error is within this "
+                                              "quantile of the converged ones; null: keep all",
+                                              optional(interval(0, 1)))
 
 
 @dataclass
 class PolicyConfig:
-    name: str = "custom"  # the policy class a run used: release (the authors' 256x256 + tanh), mlp64 (appendix D.3)
-    hidden: list[int] = field(default_factory=lambda: [256, 256])
-    activation: str = "relu"
-    tanh_output: bool = True
-    obs_std_eps: float = 0.0  # added to the input standardisation's std (d3rlpy's scaler: 1e-3)
-    epochs: float = 100  # passes over what epochs_over names
-    # training_set: epochs over the method's own training set (expert + labels for CCIL; the release's rule);
-    # expert_data: epochs over the expert data, so every method gets the same number of steps
-    epochs_over: str = "training_set"
-    batch_size: int = 512
-    lr: float = 1e-3
-    expert_fraction: Optional[float] = 0.5  # share of each CCIL batch from expert data; None: by size
+    name: str = setting("custom", "the policy class a run used: release (the authors' 256x256 + tanh), mlp64 "
+                        "(appendix D.3), custom; recorded with the results")
+    hidden: list[int] = setting([256, 256], "hidden layer sizes of the BC policy", LAYER_SIZES)
+    activation: str = setting("relu", "activation of the policy network", one_of(ACTIVATIONS))
+    tanh_output: bool = setting(True, "squash the output with tanh onto the action range (the release's d3rlpy "
+                                "policy); false: a linear output, clamped to the action box")
+    obs_std_eps: float = setting(0.0, "added to the input standardisation's std (d3rlpy's scaler: 1e-3)",
+                                 NON_NEGATIVE, earlier=0.0)
+    epochs: float = setting(100, "passes over what policy.epochs_over names", NON_NEGATIVE)
+    epochs_over: str = setting("training_set", "training_set: epochs over the method's own training set (expert + "
+                               "labels for CCIL; the release's rule); expert_data: over the expert data, so every "
+                               "method gets the same number of steps", one_of(EPOCHS_OVER))
+    batch_size: int = setting(512, "rows per optimiser step", AT_LEAST_1)
+    lr: float = setting(1e-3, "learning rate of the policy's optimiser", POSITIVE)
+    expert_fraction: Optional[float] = setting(0.5, "share of each CCIL batch drawn from the expert data; null: by "
+                                               "size (uniform over expert data and labels)",
+                                               optional(interval(0, 1, open_low=True, open_high=True)))
 
 
 @dataclass
 class NoiseBCConfig:
-    sigma: float = 0.01  # in units of the data's per-dimension std
-    mode: str = "gaussian"
+    sigma: float = setting(0.01, "NoiseBC's observation noise, in units of the data's per-dimension std",
+                           NON_NEGATIVE)
+    mode: str = setting("gaussian", "gaussian: σ·std·N(0, 1) on every row; uniform_half: the authors' release, "
+                        "σ·std·U[0, 1) on a random half of each batch", one_of(NOISE_MODES))
 
 
 @dataclass
 class EvalConfig:
-    observation_noise: float = 0.0
-    action_noise: float = 0.0
-    seed_offset: int = 10_000  # evaluation env seed = seed_offset + training seed
+    observation_noise: float = setting(0.0, "σ_o of the perturbed evaluation: obs ← (1−σ_o)·obs + σ_o·N(0, 1); "
+                                       "at most 1", NON_NEGATIVE)
+    action_noise: float = setting(0.0, "σ_a of the perturbed evaluation: a ← (1−σ_a)·a + σ_a·U(action box); at "
+                                  "most 1", NON_NEGATIVE)
+    seed_offset: int = setting(10_000, "evaluation env seed = seed_offset + training seed (learning-curve probes: "
+                               "2·seed_offset + seed)")
 
 
 @dataclass
 class BudgetConfig:
-    name: str = MISSING
-    seeds: list[int] = field(default_factory=lambda: [0])
-    eval_episodes: int = 100
-    max_dynamics_steps: Optional[int] = None
-    max_policy_steps: Optional[int] = None
-    demos: Optional[int] = None  # cap on the demonstration count
-    validation_episodes: int = 10  # episodes of each learning-curve probe on validation seeds (0: no probes)
-    max_episode_steps: Optional[int] = None  # cap on demonstration and evaluation episode length (None: the task's)
+    name: str = setting(MISSING, "the budget's name (conf/budget/<name>.yaml); recorded with the results")
+    seeds: list[int] = setting([0], "training seeds, unless the top-level seeds overrides them")
+    eval_episodes: int = setting(100, "evaluation episodes per method and seed", AT_LEAST_1)
+    max_dynamics_steps: Optional[int] = setting(None, "cap on the dynamics model's optimiser steps; null: uncapped",
+                                                optional(POSITIVE_INT))
+    max_policy_steps: Optional[int] = setting(None, "cap on each policy's optimiser steps; null: uncapped",
+                                              optional(POSITIVE_INT))
+    demos: Optional[int] = setting(None, "cap on the demonstration count; null: uncapped", optional(POSITIVE_INT))
+    validation_episodes: int = setting(10, "episodes of each learning-curve probe on validation seeds (0: no "
+                                       "probes)", at_least(0, "a non-negative integer"))
+    max_episode_steps: Optional[int] = setting(None, "cap on demonstration and evaluation episode length; null: the "
+                                               "task's", optional(at_least(2)))
 
 
 @dataclass
 class RobustnessConfig:
-    enabled: bool = False  # label-action error, perturbation sweep and label certificates (ccil_rl.robustness)
-    levels: list[float] = field(default_factory=lambda: [0.0, 0.01, 0.03, 0.1])  # perturbation sizes σ in [0, 1]
-    kick_levels: list[float] = field(default_factory=lambda: [0.0, 0.3, 1.0, 3.0])  # velocity impulses, raw units
-    episodes: int = 20  # evaluation episodes per level, on the evaluation seeds
+    enabled: bool = setting(False, "also measure label-action error, a perturbation sweep and label certificates "
+                            "(ccil_rl.robustness)")
+    levels: list[float] = setting([0.0, 0.01, 0.03, 0.1], "observation and action perturbation sizes σ of the "
+                                  "sweep", non_empty_list(lambda x: 0.0 <= x <= 1.0, "a non-empty list of "
+                                                          "perturbation sizes in [0, 1]", 1.5))
+    kick_levels: list[float] = setting([0.0, 0.3, 1.0, 3.0], "velocity impulses halfway through an episode, raw "
+                                       "units (tasks with a kick only)",
+                                       non_empty_list(lambda x: x >= 0, "a non-empty list of non-negative impulse "
+                                                      "sizes", -1.0))
+    episodes: int = setting(20, "evaluation episodes per level, on the evaluation seeds",
+                            at_least(1, "a positive number of episodes"))
 
 
 @dataclass
 class LoggerConfig:
-    backend: str = "csv"  # csv | tensorboard | wandb | none
+    backend: str = setting("csv", "learning-curve logger (<run dir>/logs/): csv, tensorboard, wandb or none",
+                           one_of(LOGGER_BACKENDS, "csv, tensorboard, wandb or none"))
 
 
 @dataclass
 class Config:
-    task: TaskConfig = field(default_factory=TaskConfig)
-    data: DataConfig = field(default_factory=DataConfig)
-    dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
-    labels: LabelsConfig = field(default_factory=LabelsConfig)
-    policy: PolicyConfig = field(default_factory=PolicyConfig)
-    noisebc: NoiseBCConfig = field(default_factory=NoiseBCConfig)
-    eval: EvalConfig = field(default_factory=EvalConfig)
-    budget: BudgetConfig = field(default_factory=BudgetConfig)
-    robustness: RobustnessConfig = field(default_factory=RobustnessConfig)
-    logger: LoggerConfig = field(default_factory=LoggerConfig)
-    methods: list[str] = field(default_factory=lambda: list(METHOD_NAMES))
-    seeds: Optional[list[int]] = None  # None: the budget's seeds
-    progress: bool = True
-    resume: bool = True  # reuse finished seeds of an earlier run in the same directory and config
-    threads: Optional[int] = None
-    video: bool = False  # write one animated episode per method and seed to <run dir>/videos/
-    checkpoint_every: int = 1000  # optimiser steps between Trainer checkpoints (a killed run resumes from the last)
+    task: TaskConfig = group(TaskConfig, "the task and its demonstration count")
+    data: DataConfig = group(DataConfig, "the demonstrations")
+    dynamics: DynamicsConfig = group(DynamicsConfig, "the learned dynamics model and its continuity option")
+    labels: LabelsConfig = group(LabelsConfig, "corrective labels (ccil_rl.labels.labeler)")
+    policy: PolicyConfig = group(PolicyConfig, "the BC policy every method trains")
+    noisebc: NoiseBCConfig = group(NoiseBCConfig, "the NoiseBC baseline's noise")
+    eval: EvalConfig = group(EvalConfig, "evaluation perturbations and seeds")
+    budget: BudgetConfig = group(BudgetConfig, "seeds, episodes and training caps (conf/budget/<name>.yaml)")
+    robustness: RobustnessConfig = group(RobustnessConfig, "the optional robustness measurements")
+    logger: LoggerConfig = group(LoggerConfig, "learning-curve logging", affects_results=False)
+    methods: list[str] = setting(list(METHOD_NAMES), "the methods to train and compare",
+                                 non_empty_list(lambda m: m in METHOD_NAMES,
+                                                f"a non-empty list drawn from {METHOD_NAMES}", "not-a-method"))
+    seeds: Optional[list[int]] = setting(None, "training seeds; null: budget.seeds (each seed is cached on its own)",
+                                         affects_results=False)
+    progress: bool = setting(True, "progress lines and bars on stderr", affects_results=False)
+    resume: bool = setting(True, "reuse finished seeds of an earlier run in the same directory and config",
+                           affects_results=False)
+    threads: Optional[int] = setting(None, "torch intra-op threads; null: torch's default", optional(POSITIVE_INT),
+                                     affects_results=False)
+    video: bool = setting(False, "write one animated episode per method and seed to <run dir>/videos/",
+                          affects_results=False)
+    checkpoint_every: int = setting(1000, "optimiser steps between Trainer checkpoints (a killed run resumes from "
+                                    "the last)", at_least(1, "a positive number of optimiser steps"),
+                                    affects_results=False)
 
 
 def register_configs() -> None:
@@ -183,74 +247,29 @@ def config_from_record(config: Any) -> DictConfig:
 
 
 def validate_config(cfg: Any) -> None:
-    """Range and choice checks that a type schema cannot express; raises :class:`ConfigError`.
+    """Each field's rule, then the checks across fields; raises a one-line :class:`ConfigError` naming the field.
 
     ``dynamics.continuity`` is checked by its option (:func:`~ccil_rl.objectives.continuity.make_continuity`) and
     set to that option's node: settings the node carries for other options (a task's, for its own option) go.
     """
-    d, lab, pol, nb, bud = cfg.dynamics, cfg.labels, cfg.policy, cfg.noisebc, cfg.budget
-    check(cfg.data.source in DATA_SOURCES, "data.source", f"one of {DATA_SOURCES}", cfg.data.source)
-    check(cfg.data.source not in ("npz", "release_pickle") or bool(cfg.data.path), "data.path",
-           f"a file path with data.source={cfg.data.source}", cfg.data.path)
-    check(cfg.data.source not in ("minari", "d4rl") or bool(cfg.data.dataset_id), "data.dataset_id",
-           f"a dataset name with data.source={cfg.data.source}", cfg.data.dataset_id)
-    check(0 <= cfg.data.validation_fraction < 1, "data.validation_fraction", "a value in [0, 1)", cfg.data.validation_fraction)
+    for entry in walk(Config):
+        if entry.rule is not None:
+            value = OmegaConf.select(cfg, entry.path)
+            if OmegaConf.is_config(value):
+                value = OmegaConf.to_container(value, resolve=True)
+            check(entry.rule.holds(value), entry.path, entry.rule.wants, value)
+    data, d, sel, ev = cfg.data, cfg.dynamics, cfg.dynamics.selection, cfg.eval
+    check(data.source not in ("npz", "release_pickle") or bool(data.path), "data.path",
+          f"a file path with data.source={data.source}", data.path)
+    check(data.source not in ("minari", "d4rl") or bool(data.dataset_id), "data.dataset_id",
+          f"a dataset name with data.source={data.source}", data.dataset_id)
     d.continuity = continuity_node(make_continuity(d.continuity, "dynamics.continuity"))
-    check(d.activation in ACTIVATIONS, "dynamics.activation", f"one of {ACTIVATIONS}", d.activation)
-    check(pol.activation in ACTIVATIONS, "policy.activation", f"one of {ACTIVATIONS}", pol.activation)
-    for name, value in (("dynamics.hidden", d.hidden), ("policy.hidden", pol.hidden)):
-        check(len(value) > 0 and all(h > 0 for h in value), name, "a non-empty list of positive layer sizes", list(value))
-    for name, value in (
-        ("dynamics.lr", d.lr), ("policy.lr", pol.lr),
-    ):
-        check(value > 0, name, "a positive number", value)
-    for name, value in (
-        ("dynamics.weight_decay", d.weight_decay), ("dynamics.epochs", d.epochs), ("policy.epochs", pol.epochs),
-        ("policy.obs_std_eps", pol.obs_std_eps),
-        ("labels.action_noise", lab.action_noise), ("noisebc.sigma", nb.sigma),
-        ("eval.observation_noise", cfg.eval.observation_noise), ("eval.action_noise", cfg.eval.action_noise),
-    ):
-        check(value >= 0, name, "a non-negative number", value)
-    for name, value in (
-        ("dynamics.batch_size", d.batch_size), ("policy.batch_size", pol.batch_size),
-        ("labels.num_draws", lab.num_draws), ("labels.max_iterations", lab.max_iterations),
-        ("budget.eval_episodes", bud.eval_episodes),
-    ):
-        check(value >= 1, name, "an integer of at least 1", value)
-    sel = d.selection
-    check(sel.mode in ("fixed", "bound"), "dynamics.selection.mode", "'fixed' or 'bound'", sel.mode)
     check(sel.mode == "fixed" or bool(sel.include_unconstrained or (sel.lipschitz and sel.penalty_weight and sel.sampling_sigma)),
-           "dynamics.selection", "at least one candidate", dict(sel))
-    check(sel.max_steps is None or sel.max_steps >= 1, "dynamics.selection.max_steps", "a positive integer or null", sel.max_steps)
+          "dynamics.selection", "at least one candidate", dict(sel))
     check(not sel.retrain or sel.max_steps is not None, "dynamics.selection.retrain",
-           "false unless dynamics.selection.max_steps caps the candidates (uncapped, the chosen one is already fully trained)",
-           sel.retrain)
-    check(lab.mode in MODES, "labels.mode", f"one of {MODES}", lab.mode)
-    check(lab.solver in SOLVERS, "labels.solver", f"one of {SOLVERS}", lab.solver)
-    check(lab.init in LABEL_INITS, "labels.init", f"one of {LABEL_INITS}", lab.init)
-    check(pol.epochs_over in EPOCHS_OVER, "policy.epochs_over", f"one of {EPOCHS_OVER}", pol.epochs_over)
-    check(lab.dynamics in ("learned", "true"), "labels.dynamics", "'learned' or 'true'", lab.dynamics)
-    check(lab.tolerance > 0, "labels.tolerance", "a positive number (ε_opt)", lab.tolerance)
-    check(lab.max_distance is None or lab.max_distance >= 0, "labels.max_distance", "a non-negative number or null (ε_rej)", lab.max_distance)
-    check(lab.error_quantile is None or 0 <= lab.error_quantile <= 1, "labels.error_quantile", "a value in [0, 1] or null", lab.error_quantile)
-    check(pol.expert_fraction is None or 0 < pol.expert_fraction < 1, "policy.expert_fraction", "a value in (0, 1) or null", pol.expert_fraction)
-    check(nb.mode in NOISE_MODES, "noisebc.mode", f"one of {NOISE_MODES}", nb.mode)
-    check(cfg.eval.observation_noise <= 1 and cfg.eval.action_noise <= 1, "eval.observation_noise/action_noise", "values in [0, 1]", (cfg.eval.observation_noise, cfg.eval.action_noise))
-    check(len(cfg.methods) > 0 and all(m in METHOD_NAMES for m in cfg.methods), "methods", f"a non-empty list drawn from {METHOD_NAMES}", list(cfg.methods))
-    seeds = cfg.seeds if cfg.seeds is not None else bud.seeds
+          "false unless dynamics.selection.max_steps caps the candidates (uncapped, the chosen one is already fully trained)",
+          sel.retrain)
+    check(ev.observation_noise <= 1 and ev.action_noise <= 1, "eval.observation_noise/action_noise", "values in [0, 1]",
+          (ev.observation_noise, ev.action_noise))
+    seeds = cfg.seeds if cfg.seeds is not None else cfg.budget.seeds
     check(len(seeds) > 0 and len(set(seeds)) == len(seeds), "seeds", "a non-empty list of distinct integers", list(seeds))
-    check(bud.max_dynamics_steps is None or bud.max_dynamics_steps >= 1, "budget.max_dynamics_steps", "a positive integer or null", bud.max_dynamics_steps)
-    check(bud.max_policy_steps is None or bud.max_policy_steps >= 1, "budget.max_policy_steps", "a positive integer or null", bud.max_policy_steps)
-    check(cfg.task.demos is None or cfg.task.demos >= 1, "task.demos", "a positive integer or null", cfg.task.demos)
-    check(bud.max_episode_steps is None or bud.max_episode_steps >= 2, "budget.max_episode_steps", "an integer of at least 2 or null", bud.max_episode_steps)
-    check(bud.validation_episodes >= 0, "budget.validation_episodes", "a non-negative integer", bud.validation_episodes)
-    check(bud.demos is None or bud.demos >= 1, "budget.demos", "a positive integer or null", bud.demos)
-    check(cfg.logger.backend in ("csv", "tensorboard", "wandb", "none"), "logger.backend", "csv, tensorboard, wandb or none", cfg.logger.backend)
-    check(cfg.threads is None or cfg.threads >= 1, "threads", "a positive integer or null", cfg.threads)
-    rob = cfg.robustness
-    check(len(rob.levels) > 0 and all(0.0 <= level <= 1.0 for level in rob.levels), "robustness.levels",
-           "a non-empty list of perturbation sizes in [0, 1]", list(rob.levels))
-    check(len(rob.kick_levels) > 0 and all(level >= 0 for level in rob.kick_levels), "robustness.kick_levels",
-           "a non-empty list of non-negative impulse sizes", list(rob.kick_levels))
-    check(rob.episodes >= 1, "robustness.episodes", "a positive number of episodes", rob.episodes)
-    check(cfg.checkpoint_every >= 1, "checkpoint_every", "a positive number of optimiser steps", cfg.checkpoint_every)

@@ -19,13 +19,9 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict, TensorDictBase
 
 from ccil_rl.artifacts import load_tensors, read_json, save_tensors, write_json
+from ccil_rl.config import Config
+from ccil_rl.config_fields import CURRENT, walk
 from ccil_rl.data.demos import fingerprint
-
-# config fields that do not change results
-NON_RESULT_FIELDS = ("progress", "resume", "seeds", "logger", "threads", "video", "checkpoint_every")
-# fields added after runs were cached, with the value that reproduces the behaviour from before they existed:
-# left out of the hash at that value, so finished seeds of earlier runs stay valid
-LATER_FIELDS = {("policy", "obs_std_eps"): 0.0}
 
 
 def short_hash(document: dict) -> str:
@@ -34,14 +30,28 @@ def short_hash(document: dict) -> str:
 
 
 def config_hash(cfg: DictConfig) -> str:
-    """The hash of the config fields that change results."""
+    """The hash of the config fields that change results, as the schema declares them: fields (and groups) with
+    ``affects_results=False`` are left out, and so is a field added later while it has its ``earlier`` value,
+    so finished seeds of runs from before it existed stay valid."""
     container = OmegaConf.to_container(cfg, resolve=True)
-    for key in NON_RESULT_FIELDS:
-        container.pop(key, None)
-    for (group, key), earlier in LATER_FIELDS.items():
-        if container.get(group, {}).get(key, earlier) == earlier:
-            container.get(group, {}).pop(key, None)
+    for entry in walk(Config):
+        *parents, key = entry.path.split(".")
+        node = _node(container, parents)
+        if node is None:
+            continue
+        at_earlier = entry.earlier is not CURRENT and node.get(key, entry.earlier) == entry.earlier
+        if not entry.affects_results or at_earlier:
+            node.pop(key, None)
     return short_hash(container)
+
+
+def _node(container: dict, keys: list[str]) -> dict | None:
+    """``container[k1][k2]…``, or None where a key is missing."""
+    for key in keys:
+        container = container.get(key)
+        if not isinstance(container, dict):
+            return None
+    return container
 
 
 def run_key(cfg: DictConfig, demos: TensorDictBase) -> str:
