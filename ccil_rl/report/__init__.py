@@ -4,14 +4,16 @@ Reads every ``results/<name>.json`` (written by ``python -m ccil_rl``; schema in
 random-policy references in ``results/references/``, the diagnostics' records (``python -m ccil_rl.diagnose``;
 their tables are in :mod:`ccil_rl.diagnose.records`) and the benchmark outputs in ``results/benchmarks/``; writes
 ``results/README.md`` (the full report), ``results/returns.png`` (per-task means with 95% bootstrap CIs),
-``results/normalized.png`` (normalised scores across tasks) and the robustness and model-selection figures, and
+``results/normalized.png`` (normalised scores across tasks), the robustness and model-selection figures and, where
+``results/curves/`` holds data-efficiency curves (``python -m ccil_rl.data_curves``), ``results/curves.png``, and
 refreshes the project README's results and performance sections between their markers. The output depends on the
 JSON alone: running it twice changes nothing.
 
 Modules: ``published`` (the paper's numbers), ``markdown`` (tables from declared columns), ``names``,
 ``load``, ``scores`` (normalisation), ``summary`` (the main table and lines under it), ``tables`` (labels,
-robustness, certificates, selection, provenance), ``records`` (the benchmark table),
-``plots`` and ``document`` (assembly and the command line). This package re-exports their public names.
+robustness, certificates, selection, provenance), ``records`` (the benchmark table), ``data_curves`` (the
+data-efficiency curves' figure and findings), ``plots`` and ``document`` (assembly and the command line). This package
+re-exports their public names, ``data_curves`` aside (``ccil_rl.report.data_curves``).
 """
 from ccil_rl.report.document import full_report, main, readme_section, update_readme
 from ccil_rl.report.load import load_records, load_reference, load_results

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 from ccil_rl.diagnose import records as record_tables  # the module, read at call time: it imports this package
+from ccil_rl.report import data_curves
 from ccil_rl.report.load import load_results
 from ccil_rl.report.plots import plot_normalised, plot_returns, plot_robustness, plot_selection
 from ccil_rl.report.records import performance_markdown
@@ -33,7 +34,8 @@ def full_report(results: dict[str, Results], directory: Path, has_normalised: bo
              "![per-task returns](returns.png)", ""]
     if has_normalised:
         lines += ["![normalised scores](normalized.png)", ""]
-    lines += [*_section("## Per-seed mean returns", per_seed_lines(results)),
+    lines += [*_section("## Data-efficiency curves", data_curves.section(directory, "curves.png", tables=True)),
+              *_section("## Per-seed mean returns", per_seed_lines(results)),
               *_section("## Labels and dynamics (means over seeds)", label_table(results)),
               *_section("## Label coverage", record_tables.LABEL_SETTINGS.table(directory)),
               *_section("## Dynamics-model selection", selection_table(results), "![model selection](selection.png)"),
@@ -54,6 +56,9 @@ def readme_section(results: dict[str, Results], directory: Path, has_normalised:
              "", "![per-task returns](results/returns.png)"]
     if has_normalised:
         lines += ["", "![normalised scores](results/normalized.png)"]
+    curves = data_curves.section(directory, "results/curves.png", tables=False)
+    if curves:
+        lines += ["", *curves]
     return "\n".join(lines)
 
 
@@ -82,6 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     has_normalised = plot_normalised(results, args.results, args.results / "normalized.png")
     plot_robustness(results, args.results / "robustness.png")
     plot_selection(results, args.results / "selection.png")
+    data_curves.plot_data_curves(args.results, args.results / "curves.png")
     (args.results / "README.md").write_text(full_report(results, args.results, has_normalised))
     if str(args.readme) != "none":
         update_readme(args.readme, "results", readme_section(results, args.results, has_normalised))

@@ -1,0 +1,157 @@
+"""Data-efficiency curves (``python -m ccil_rl.data_curves``): the curve file, its resumption, the report's
+figure and its findings."""
+from __future__ import annotations
+
+import copy
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from ccil_rl import data_curves, report
+from ccil_rl.curve_schema import Curve
+from ccil_rl.methods import METHODS
+from ccil_rl.report import data_curves as curve_report
+
+from conftest import REPO_ROOT
+from test_report import schema_problems
+
+TINY = ["task=pendulum_cont", "budget=smoke", "seeds=[0]", "budget.eval_episodes=2", "budget.max_policy_steps=5",
+        "budget.max_dynamics_steps=5", "budget.max_episode_steps=50", "progress=false", "logger.backend=none",
+        "threads=1"]
+
+
+@pytest.fixture(scope="module")
+def smoke_curve(tmp_path_factory) -> tuple[list[str], Path]:
+    """A finished two-count smoke curve: its command line and the file it wrote."""
+    folder = tmp_path_factory.mktemp("curve")
+    argv = [*TINY, "demos=[2,1]", f"dir={folder / 'runs'}", f"out={folder / 'curves' / 'pendulum_cont.json'}"]
+    assert data_curves.main(argv) == 0
+    return argv, folder / "curves" / "pendulum_cont.json"
+
+
+def test_a_smoke_curve_file_holds_per_seed_figures_and_the_compute_of_each_count(smoke_curve):
+    _, out = smoke_curve
+    curve = json.loads(out.read_text())
+    assert schema_problems(curve, Curve, "curve") == []
+    assert curve["demos"] == [1, 2] and [p["demos"] for p in curve["points"]] == [1, 2]
+    assert curve["config"]["task"]["demos"] is None and curve["budget"] == "smoke"
+    assert [r["seed"] for r in curve["random"]["per_seed"]] == curve["seeds"] == [0]
+    for point in curve["points"]:
+        assert point["demonstrations"]["episodes"] == point["demos"]
+        assert list(point["methods"]) == list(METHODS)
+        assert all([row["seed"] for row in m["per_seed"]] == [0] for m in point["methods"].values())
+        compute = point["compute_s"]
+        assert compute["seeds_total"] > 0
+        assert compute["seeds_total"] == pytest.approx(sum(v for k, v in compute.items() if k != "seeds_total"))
+
+
+def test_resuming_a_finished_curve_recomputes_nothing_and_writes_the_same_file(smoke_curve, monkeypatch):
+    argv, out = smoke_curve
+    before = out.read_bytes()
+
+    def recompute(*args, **kwargs):
+        raise AssertionError("a finished curve was recomputed")
+
+    monkeypatch.setattr("ccil_rl.run.run_seed", recompute)
+    monkeypatch.setattr(data_curves, "measure_random_reference", recompute)
+    assert data_curves.main(argv) == 0
+    assert out.read_bytes() == before
+
+
+def test_the_report_draws_the_curves_and_writes_their_section_only_when_curves_exist(smoke_curve, tmp_path):
+    _, out = smoke_curve
+    results = tmp_path / "results"
+    results.mkdir()
+    shutil.copy(REPO_ROOT / "results" / "pendulum_cont.json", results)
+    assert report.main([str(results), "--readme", "none"]) == 0
+    assert not (results / "curves.png").exists() and "Data-efficiency" not in (results / "README.md").read_text()
+
+    (results / "curves").mkdir()
+    shutil.copy(out, results / "curves")
+    assert report.main([str(results), "--readme", "none"]) == 0
+    assert (results / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    text = (results / "README.md").read_text()
+    assert "## Data-efficiency curves" in text and "![data-efficiency curves](curves.png)" in text
+    assert "| demos | transitions | BC | NoiseBC | CCIL |" in text
+    section = report.readme_section(report.load_results(results), results, has_normalised=False)
+    assert "![data-efficiency curves](results/curves.png)" in section
+
+
+def _hand_made(differences: dict[str, dict[int, list[float]]]) -> Curve:
+    """A curve whose CCIL − baseline per-seed returns are ``differences[baseline][count]`` (BC and NoiseBC at 0;
+    random 0 and expert 100, so a return of 10 is a normalised 0.1)."""
+    counts = sorted(next(iter(differences.values())))
+    seeds = list(range(len(differences["bc"][counts[0]])))
+
+    def rows(values: list[float]) -> dict:
+        return {"per_seed": [{"seed": s, "return_mean": v, "success_rate": None, "episodes": 10, "optim_steps": 1}
+                             for s, v in zip(seeds, values)]}
+
+    points = [{"demos": n, "run_dir": f"demos{n}", "demonstrations": {"episodes": n, "transitions": 10 * n},
+               "expert": {"return_mean": 100.0, "success_rate": None, "source": "evaluation"},
+               "methods": {"bc": rows([0.0] * len(seeds)), "noisebc": rows([0.0] * len(seeds)),
+                           "ccil": rows(differences["bc"][n])},
+               "compute_s": {"seeds_total": 1.0}, "environment": {}} for n in counts]
+    for point in points:  # CCIL − NoiseBC as given: NoiseBC = CCIL − difference
+        ccil = [r["return_mean"] for r in point["methods"]["ccil"]["per_seed"]]
+        point["methods"]["noisebc"] = rows([c - d for c, d in zip(ccil, differences["noisebc"][point["demos"]])])
+    return {"version": 1, "task": "toy", "budget": "paper", "seeds": seeds, "demos": counts, "overrides": [],
+            "config": {"data": {"source": "expert"}},
+            "random": {"task": "toy", "policy": "uniform", "episodes_per_seed": 10, "return_mean": 0.0,
+                       "per_seed": [{"seed": s, "return_mean": 0.0, "success_rate": None} for s in seeds]},
+            "points": points}
+
+
+MIXED, UP, FLAT = [5.0, -5.0] * 3, [9.0, 10.0, 11.0] * 2, [0.0] * 6
+
+
+def test_findings_name_the_first_significant_count_and_where_the_methods_meet_on_a_hand_made_curve():
+    curve = _hand_made({"bc": {1: MIXED, 2: UP, 5: UP, 10: MIXED, 25: FLAT},
+                        "noisebc": {1: UP, 2: MIXED, 5: FLAT, 10: MIXED, 25: [-x for x in UP]}})
+    assert curve_report.findings(curve) == [
+        "- toy (our expert): CCIL's advantage over BC is significant at demonstration counts 2, 5 (first at 2); "
+        "they meet from 10 demonstrations on (no significant difference at 10 or more).",
+        "- toy (our expert): CCIL's advantage over NoiseBC is significant at demonstration counts 1 (first at 1), and "
+        "CCIL is significantly worse at 25; they still differ at the largest count, 25.",
+    ]
+    table = curve_report.curve_table(curve)
+    assert table[3].startswith("| 2 | 20 | 0.00 [0.00, 0.00] |") and "| +0.10 (p = 0.03) |" in table[3]
+
+
+def test_with_five_seeds_the_findings_say_no_difference_can_be_significant():
+    up = [9.0, 10.0, 11.0, 10.0, 10.0]
+    curve = _hand_made({"bc": {1: up, 2: up}, "noisebc": {1: up, 2: [0.0] * 5}})
+    lines = curve_report.findings(curve)
+    assert lines[0].endswith("significant at no count; the two do not differ significantly at any count (1, 2).")
+    assert lines[-1] == ("- toy (our expert): with 5 seed(s) the test's smallest p-value is 0.062, so no difference "
+                         "can be significant at 5%.")
+
+
+def test_a_curve_without_an_expert_score_is_drawn_in_returns(tmp_path):
+    curve = _hand_made({"bc": {1: UP, 2: UP}, "noisebc": {1: UP, 2: UP}})
+    unanchored = copy.deepcopy(curve)
+    for point in unanchored["points"]:
+        point["expert"] = {"return_mean": None, "success_rate": None, "source": None}
+    assert curve_report.scale(curve).label == "normalised score"
+    assert curve_report.scale(unanchored).label == "return per episode"
+    (tmp_path / "curves").mkdir()
+    (tmp_path / "curves" / "toy.json").write_text(json.dumps(unanchored))
+    assert curve_report.plot_data_curves(tmp_path, tmp_path / "curves.png")
+
+
+@pytest.mark.parametrize("args, message", [
+    (["demos=[0,2]"], "error: demos: expected a non-empty list of distinct positive integers"),
+    (["demos=[1,1]"], "error: demos: expected a non-empty list of distinct positive integers"),
+    (["demos=[0.5]"], "error: demos: expected a non-empty list of distinct positive integers"),
+    ([], "error: demos: expected a non-empty list of distinct positive integers"),
+    (["demos=[1,"], "error: demos: cannot read"),
+    (["demos=[1]", "task.demos=3"], "error: task.demos: set by the curve for each count"),
+    (["budget=smoke", "demos=[1,5]"], "error: demos: [5] exceed budget.demos=4 of budget 'smoke'"),
+    (["dynamics=bound_selection", "demos=[1]"], "error: dynamics.selection.mode: expected 'fixed' in a curve"),
+])
+def test_a_bad_count_is_a_one_line_error_naming_the_field(args, message, capsys):
+    assert data_curves.main(args) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(message) and err.count("\n") == 1
