@@ -41,9 +41,26 @@ LAYER_SIZES = non_empty_list(lambda h: h > 0, "a non-empty list of positive laye
 
 @dataclass
 class TaskConfig:
-    name: str = setting(MISSING, "the task (a key of ccil_rl.tasks.TASKS; conf/task/<name>.yaml sets the rest)")
+    name: str = setting(MISSING, "the task (a key of ccil_rl.tasks.TASKS, or gym: any gymnasium env, see task.env_id; "
+                        "conf/task/<name>.yaml sets the rest)")
     demos: Optional[int] = setting(None, "demonstration episodes; null: the task's count (appendix Table 3)",
                                    optional(POSITIVE_INT))
+    # task=gym only (conf/task/gym.yaml): the env is read off its own spaces (ccil_rl.run.task)
+    env_id: Optional[str] = setting(None, "task=gym: the gymnasium env id (e.g. InvertedDoublePendulum-v5); null: "
+                                    "task.entry_point, or the env a data=minari dataset records", earlier=None)
+    entry_point: Optional[str] = setting(None, "task=gym: package.module:function returning a gymnasium.Env, for an "
+                                         "env that is not registered", earlier=None)
+    env_kwargs: dict[str, Any] = setting({}, "task=gym: keyword arguments for the env (on the command line: "
+                                         "+task.env_kwargs.<name>=<value>)", earlier={})
+    max_episode_steps: Optional[int] = setting(None, "task=gym: the episode's time limit; null: the env's own",
+                                               optional(POSITIVE_INT), earlier=None)
+    success_key: Optional[str] = setting(None, "task=gym: the info key of the env's success flag; null: no success "
+                                         "rate", earlier=None)
+    expert: Optional[str] = setting(None, "task=gym: package.module:function returning the expert policy "
+                                    "(observation -> action); null: no expert (demonstrations from data)", earlier=None)
+    true_dynamics: Optional[str] = setting(None, "task=gym: package.module:function (observation, action) -> next "
+                                           "observation, for labels.dynamics=true and oracle label errors; null: none",
+                                           earlier=None)
 
 
 @dataclass
@@ -54,7 +71,8 @@ class DataConfig:
     path: Optional[str] = setting(None, "the demonstrations file; required with data.source=npz or release_pickle")
     dataset_id: Optional[str] = setting(None, "minari / d4rl: the dataset's name (e.g. mujoco/hopper/expert-v0, "
                                         "hopper-expert-v2); required with those sources")
-    root: Optional[str] = setting(None, "d4rl: TorchRL's dataset cache folder (null: ~/.cache/torchrl/d4rl)")
+    root: Optional[str] = setting(None, "d4rl: TorchRL's dataset cache folder (null: ~/.cache/torchrl/d4rl); minari: "
+                                  "the datasets folder (null: $MINARI_DATASETS_PATH, else ~/.minari/datasets)")
     evaluate_expert: bool = setting(True, "evaluate the task's expert beside the methods; false where it is not the "
                                     "demonstrator (e.g. d4rl_paper)")
     seed: int = setting(0, "env seed of the expert's demonstration rollouts")

@@ -59,6 +59,8 @@ def type_phrase(hint: Any, plural: bool = False) -> str:
         return f"{type_phrase(inner, plural)} or null"
     if typing.get_origin(hint) is list:
         return f"a list of {type_phrase(args[0], plural=True)}"
+    if typing.get_origin(hint) is dict:
+        return "names mapped to values"
     if hint in _TYPES:
         return _TYPES[hint][plural]
     return "an option node (see below)"

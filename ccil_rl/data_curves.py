@@ -36,7 +36,7 @@ from ccil_rl.references import measure_random_reference
 from ccil_rl.run import run
 from ccil_rl.run.cache import short_hash
 from ccil_rl.run.stages import prepare_demonstrations
-from ccil_rl.tasks import get_task
+from ccil_rl.run.task import make_task
 
 ROOT = Path(__file__).resolve().parents[1]
 CURVE_VERSION = 1
@@ -91,7 +91,7 @@ def check_counts(configs: dict[int, DictConfig]) -> None:
     if too_many:
         raise ConfigError(f"demos: {too_many} exceed budget.demos={cap} of budget '{largest.budget.name}'")
     if largest.data.source != "expert":  # a file or dataset holds a fixed number of episodes
-        held = num_episodes(prepare_demonstrations(largest, get_task(largest.task.name)))
+        held = num_episodes(prepare_demonstrations(largest, make_task(largest)))
         too_many = [n for n in configs if n > held]
         if too_many:
             raise ConfigError(f"demos: {too_many} exceed the {held} episodes data.source={largest.data.source} "

@@ -20,10 +20,11 @@ from omegaconf import OmegaConf
 from tensordict.nn import TensorDictModule
 from torch import nn
 
+from ccil_rl.config import config_from_record
 from ccil_rl.evaluation import evaluate_policy
 from ccil_rl.artifacts import file_lock, read_json, write_json
 from ccil_rl.run.stages import episode_steps
-from ccil_rl.tasks import get_task
+from ccil_rl.run.task import make_task
 
 
 class UniformActions(nn.Module):
@@ -43,7 +44,7 @@ class UniformActions(nn.Module):
 def measure_random_reference(results: dict, seeds: list[int] | None = None) -> dict:
     """Mean return of uniformly random actions per evaluation seed of ``results`` (or of ``seeds`` among them)."""
     cfg = results["config"]
-    task = get_task(results["task"])
+    task = make_task(config_from_record(cfg))
     episodes = cfg["budget"]["eval_episodes"]
     per_seed = []
     for seed in seeds if seeds is not None else results["seeds"]:

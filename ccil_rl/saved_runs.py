@@ -24,7 +24,8 @@ from ccil_rl.modules.dynamics import ResidualDynamics
 from ccil_rl.run.stages import generate_labels
 from ccil_rl.run.factories import make_policy
 from ccil_rl.run.cache import run_key
-from ccil_rl.tasks import TaskSpec, get_task
+from ccil_rl.run.task import make_task
+from ccil_rl.tasks import TaskSpec
 
 
 def load_run_directory(run_dir: Path, *, learned_dynamics: bool = False) -> tuple[DictConfig, TaskSpec, TensorDictBase]:
@@ -39,7 +40,7 @@ def load_run_directory(run_dir: Path, *, learned_dynamics: bool = False) -> tupl
     cfg = config_from_record(OmegaConf.load(config_file))
     if learned_dynamics and cfg.labels.dynamics != "learned":
         raise SavedRunError(f"the run's labels use labels.dynamics={cfg.labels.dynamics}, not a saved model")
-    return cfg, get_task(cfg.task.name), load_demonstrations(demos_file)
+    return cfg, make_task(cfg), load_demonstrations(demos_file)
 
 
 def run_identity(cfg: DictConfig, task: TaskSpec, demos: TensorDictBase) -> dict:

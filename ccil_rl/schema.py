@@ -48,14 +48,17 @@ class MethodResult(_MethodResult, total=False):
 
 
 class _ExpertResult(TypedDict):
-    return_mean: float | None  # None: the expert was not evaluated (the data came from a file)
+    return_mean: float | None  # None: neither evaluated nor in the data (a file without rewards)
     success_rate: float | None
 
 
 class ExpertResult(_ExpertResult, total=False):
-    """The demonstrator's own score over the seeds' evaluation episodes."""
+    """The demonstrator's own score: over the seeds' evaluation episodes, or the demonstrations' own returns
+    where the expert was not evaluated (``source``; files written before it existed lack it)."""
 
     success_rate_at_end: float
+    source: str | None  # "evaluation", "demonstrations" (mean return of the demonstration episodes) or None
+    episodes: int  # source "demonstrations": the demonstration episodes averaged
 
 
 class Comparison(TypedDict):

@@ -22,7 +22,7 @@ from ccil_rl.data.demos import load_demonstrations
 from ccil_rl.errors import ConfigError
 from ccil_rl.artifacts import write_json
 from ccil_rl.run.aggregate import aggregate, format_table, gathered_timings
-from ccil_rl.tasks import get_task
+from ccil_rl.run.task import make_task
 
 FAILED_FILE = "failed.json"  # written by ``ccil_rl.__main__`` for a job that raised
 
@@ -65,7 +65,7 @@ def aggregate_sweep(sweep_dir: str | Path) -> dict:
         cfg.seeds = seeds
         per_seed = [group["seeds"][s] for s in seeds]
         timings = gathered_timings(per_seed)
-        results = aggregate(cfg, get_task(cfg.task.name), seeds, per_seed,
+        results = aggregate(cfg, make_task(cfg), seeds, per_seed,
                             load_demonstrations(first / "demos.npz"), timings)
         results["jobs"] = sorted({j.name for j in group["jobs"]})
         out = sweep_dir / "aggregate" / f"{cfg.task.name}-{digest[:12]}.json"

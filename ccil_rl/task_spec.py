@@ -17,8 +17,9 @@ class TaskSpec:
 
     Attributes:
         make_env: ``make_env(num_envs=1, seed=0)`` -> a batched TorchRL env with ``num_envs`` episodes.
-        make_expert: -> the expert policy (``observation`` -> ``action``).
-        num_demos: demonstrations used (appendix Table 3).
+        make_expert: -> the expert policy (``observation`` -> ``action``); None: the task has no expert (the
+            generic ``task=gym`` unless ``task.expert`` names one), so demonstrations come from data.
+        num_demos: demonstrations used (appendix Table 3); None: every episode the data hold.
         horizon: episode length.
         success_fn: ``[B, T]`` rollout -> ``[B]`` bool success per episode (None: no success metric).
         final_success_fn: a stricter success reported beside ``success_fn`` (``success_rate_at_end``), e.g.
@@ -31,12 +32,14 @@ class TaskSpec:
             (MuJoCo reset to the state); used for oracle label errors only. NaN rows: not determined.
         kick_velocity: where a mid-episode impulse goes (:class:`~ccil_rl.transforms.StateKick`): indices of
             velocities in the env's ``state`` entry, or ``"qvel"`` for gymnasium MuJoCo envs.
+        observation_low, observation_high: the observation box where the env declares one (generic gymnasium
+            tasks; ±inf where unbounded), checked against the demonstrations; None: not declared.
     """
 
     name: str
     make_env: Callable[..., EnvBase]
-    make_expert: Callable[[], TensorDictModuleBase]
-    num_demos: int
+    make_expert: Callable[[], TensorDictModuleBase] | None
+    num_demos: int | None
     horizon: int
     obs_dim: int
     action_dim: int
@@ -50,3 +53,5 @@ class TaskSpec:
     oracle_dynamics: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None
     kick_velocity: tuple[int, ...] | str | None = None
     final_success_fn: Callable[[TensorDictBase], torch.Tensor] | None = None
+    observation_low: torch.Tensor | None = None
+    observation_high: torch.Tensor | None = None

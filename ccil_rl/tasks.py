@@ -1,7 +1,8 @@
 """The task registry: every domain module's tasks under one name space.
 
 A domain module (``ccil_rl.domains.<domain>``) exposes ``TASKS: dict[str, TaskSpec]``; building a spec must
-be cheap, so simulators with slow imports (MuJoCo, MetaWorld) import them inside ``make_env``.
+be cheap, so simulators with slow imports (MuJoCo, MetaWorld) import them inside ``make_env``. The generic
+``task=gym`` is not registered here: its spec is read off the env the config names (:mod:`ccil_rl.run.task`).
 """
 from __future__ import annotations
 
@@ -35,7 +36,8 @@ TASKS: dict[str, TaskSpec] = _collect()
 def get_task(name: str) -> TaskSpec:
     """The spec of ``name``; a :class:`ConfigError` listing the known tasks otherwise."""
     if name not in TASKS:
-        raise ConfigError(f"task.name: unknown task '{name}'; known tasks: {', '.join(sorted(TASKS))}")
+        raise ConfigError(f"task.name: unknown task '{name}'; known tasks: {', '.join(sorted(TASKS))}; and gym, for "
+                          "any gymnasium env (task.env_id)")
     return TASKS[name]
 
 

@@ -1,12 +1,12 @@
 # python -m ccil_rl [--multirun] [task=...] [data=expert|npz data.path=FILE] [method=...] [budget=smoke|default|paper] [dynamics=...] [labels=...] [policy=...]
 defaults:
   - ccil_schema
-  - data: expert
   - dynamics: sampling
   - labels: disturbed_action
   - policy: release
   - method: all
   - task: pendulum_cont
+  - data: expert  # after the task, so that data=minari can choose task=gym
   - budget: default
   - override hydra/launcher: parallel  # --multirun jobs in parallel processes; see conf/hydra/launcher for clusters
   - _self_

@@ -17,7 +17,7 @@ from omegaconf import OmegaConf
 from ccil_rl.data.demos import load_demonstrations
 from ccil_rl.artifacts import write_json
 from ccil_rl.run.aggregate import aggregate, format_table, gathered_timings
-from ccil_rl.tasks import get_task
+from ccil_rl.run.task import make_task
 
 
 def main() -> None:
@@ -42,7 +42,7 @@ def main() -> None:
         sys.exit(f"error: the seed files come from different configs ({sorted(hashes)}); see --accept-hashes")
     demos = load_demonstrations(args.run_dir / "demos.npz")
     timings = gathered_timings(per_seed)
-    results = aggregate(cfg, get_task(cfg.task.name), seeds, per_seed, demos, timings)
+    results = aggregate(cfg, make_task(cfg), seeds, per_seed, demos, timings)
     results["config_hashes"] = {r["seed"]: r["config_hash"] for r in per_seed}
     results["timings_note"] = "sum of the per-seed stage timings (seeds may have run in parallel jobs); demos not included"
     write_json(args.out or args.run_dir / "results.json", results)

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+import pytest
 
 from ccil_rl.data.demos import save_demonstrations
 
@@ -99,6 +100,56 @@ def _unwritable_dir(tmp: Path) -> list[str]:
     return [f"hydra.run.dir={blocker / 'run'}"]
 
 
+def _gym_npz(tmp: Path, name: str, *, obs_dim: int = 3, speed: float = 0.0, boundaries: bool = True) -> str:
+    """Demonstrations for Pendulum-v1 (observation cos, sin, speed in [-8, 8]; torque in [-2, 2])."""
+    angle = np.linspace(0, 1, 20, dtype=np.float32)
+    obs = np.stack([np.cos(angle), np.sin(angle), np.full(20, speed, np.float32)], -1)
+    obs = np.concatenate([obs, np.zeros((20, obs_dim - 3), np.float32)], -1) if obs_dim > 3 else obs
+    if boundaries:
+        return _trajectory_npz(tmp / name, obs=obs, obs_dim=obs_dim)
+    path = tmp / name
+    np.savez(path, observation=obs[:-1], action=np.zeros((19, 1), np.float32), episode=np.zeros(19, np.int64),
+             next_observation=obs[1:], next_reward=np.zeros((19, 1), np.float32),
+             **{f"next_{k}": np.zeros((19, 1), bool) for k in ("done", "terminated", "truncated")})
+    return str(path)
+
+
+def _gym(*overrides: str, env: str = "task.env_id=Pendulum-v1") -> list[str]:
+    return ["task=gym", env, *overrides]
+
+
+def _gym_obs_dim(tmp: Path) -> list[str]:
+    return _gym("data=npz", f"data.path={_gym_npz(tmp, 'five.npz', obs_dim=5)}")
+
+
+def _gym_obs_bounds(tmp: Path) -> list[str]:
+    return _gym("data=npz", f"data.path={_gym_npz(tmp, 'fast.npz', speed=20.0)}")
+
+
+def _gym_no_boundaries(tmp: Path) -> list[str]:
+    return _gym("data=npz", f"data.path={_gym_npz(tmp, 'stream.npz', boundaries=False)}")
+
+
+def _minari_pendulum(tmp: Path, *, env_id: str | None, action_high: float = 2.0) -> list[str]:
+    pytest.importorskip("minari")
+    import gymnasium as gym
+    from gym_envs import pendulum_controller, rollouts, write_minari
+
+    episodes = rollouts(lambda: gym.make("Pendulum-v1"), pendulum_controller, 2, 10)
+    spaces = {} if env_id else {"observation_space": gym.make("Pendulum-v1").observation_space,
+                                "action_space": gym.spaces.Box(-action_high, action_high, (1,), np.float32)}
+    write_minari(episodes, "test/pendulum/spaces-v0", tmp / "minari", env_id=env_id, **spaces)
+    return ["task=gym", "data=minari", "data.dataset_id=test/pendulum/spaces-v0", f"data.root={tmp / 'minari'}"]
+
+
+def _minari_without_env_spec(tmp: Path) -> list[str]:
+    return _minari_pendulum(tmp, env_id=None)
+
+
+def _minari_other_action_space(tmp: Path) -> list[str]:
+    return ["task.env_id=Pendulum-v1", *_minari_pendulum(tmp, env_id=None, action_high=1.0)]
+
+
 def _const(*overrides: str) -> Callable[[Path], list[str]]:
     return lambda tmp: list(overrides)
 
@@ -150,4 +201,25 @@ CASES: dict[str, tuple[str, Callable[[Path], list[str]], str]] = {
     "checkpoint_every_zero": ("checkpoints every 0 steps", _const("checkpoint_every=0"), "checkpoint_every"),
     "perturbation_above_one": ("a perturbation size above 1", _const("robustness.levels=[0.1,1.5]"), "robustness.levels"),
     "negative_kick": ("a negative kick size", _const("robustness.kick_levels=[-1.0]"), "robustness.kick_levels"),
+    "gym_without_env": ("task=gym with neither an env id nor an entry point", _const("task=gym"), "task.env_id"),
+    "gym_unknown_env": ("an env id gymnasium does not know", _const("task=gym", "task.env_id=NoSuchEnv-v0"), "task.env_id"),
+    "gym_entry_point_missing": ("an entry point that does not import", _const(
+        "task=gym", "task.entry_point=no_such_module:make_env"), "task.entry_point"),
+    "gym_entry_point_not_env": ("an entry point that returns no env", _const(
+        "task=gym", "task.entry_point=gym_envs:not_an_env", "task.max_episode_steps=10"), "task.entry_point"),
+    "gym_discrete_actions": ("an env with discrete actions", _const("task=gym", "task.env_id=CartPole-v1"), "task.env_id"),
+    "gym_no_time_limit": ("an env without a time limit and no task.max_episode_steps", _const(
+        "task=gym", "task.entry_point=gym_envs:make_point_reach"), "task.max_episode_steps"),
+    "gym_success_key_missing": ("a success key the env's info does not hold", _const(
+        "task=gym", "task.env_id=Pendulum-v1", "task.success_key=is_success"), "task.success_key"),
+    "gym_field_for_registered_task": ("an env id for a registered task", _const("task.env_id=Pendulum-v1"), "task.env_id"),
+    "gym_without_expert": ("data=expert for an env without an expert", _const("task=gym", "task.env_id=Pendulum-v1"),
+                           "data.source"),
+    "gym_observation_shape": ("5-dim observations for a 3-dim env", _gym_obs_dim, "observation"),
+    "gym_observation_bounds": ("observations outside the env's observation box", _gym_obs_bounds, "observation"),
+    "gym_no_episode_boundaries": ("a transition file without episode boundaries", _gym_no_boundaries, "data.path"),
+    "minari_other_action_space": ("a Minari dataset recording another action space than the env's",
+                                  _minari_other_action_space, "data.dataset_id"),
+    "minari_without_env_spec": ("data=minari with a dataset that records no env, and no task.env_id",
+                                _minari_without_env_spec, "task.env_id"),
 }

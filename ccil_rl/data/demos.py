@@ -176,9 +176,12 @@ def validate_demonstrations(
     action_dim: int | None = None,
     action_low: torch.Tensor | float | None = None,
     action_high: torch.Tensor | float | None = None,
+    observation_low: torch.Tensor | None = None,
+    observation_high: torch.Tensor | None = None,
     source: str = "demonstrations",
 ) -> TensorDictBase:
-    """Check a TED demonstration set; raise :class:`DataError` naming the first problem found."""
+    """Check a TED demonstration set; raise :class:`DataError` naming the first problem found. The bounds, where
+    given, are the env's action and observation boxes (±inf where unbounded)."""
     for key in ("observation", "action", ("next", "observation"), ("next", "done"), "episode"):
         if key not in td.keys(True):
             name = key if isinstance(key, str) else ".".join(key)
@@ -209,8 +212,19 @@ def validate_demonstrations(
     if action_high is not None and (action > torch.as_tensor(action_high) + tol).any():
         row = int(torch.nonzero((action > torch.as_tensor(action_high) + tol).any(-1))[0])
         raise DataError(f"{source}.action: transition {row} is above the action space's upper bound")
+    if observation_low is not None and observation_high is not None:
+        observation = torch.cat((td["observation"], td["next", "observation"]))
+        outside = (observation < observation_low - tol) | (observation > observation_high + tol)
+        if outside.any():
+            row, dim = (int(i) for i in torch.nonzero(outside)[0])
+            raise DataError(f"{source}.observation: value {float(observation[row, dim]):.4g} in dimension {dim} lies "
+                            f"outside the env's observation box [{float(observation_low[dim]):.4g}, "
+                            f"{float(observation_high[dim]):.4g}]")
     episode = td["episode"].reshape(-1)
     done = td["next", "done"].reshape(-1).bool()
+    if not done.any() and episode.unique().numel() == 1:
+        raise DataError(f"{source}: no episode boundaries (no transition has next.done set); mark each episode's "
+                        "last transition, or store trajectories with episode_lengths")
     changes = episode[1:] != episode[:-1]
     if (changes & ~done[:-1]).any():
         row = int(torch.nonzero(changes & ~done[:-1])[0])
@@ -240,6 +254,16 @@ def fingerprint(td: TensorDictBase) -> str:
 def num_episodes(td: TensorDictBase) -> int:
     """Number of distinct episodes in a demonstration set."""
     return int(td["episode"].unique().numel())
+
+
+def episode_returns(td: TensorDictBase) -> torch.Tensor | None:
+    """Each episode's summed reward, in order of appearance; None when the data hold no rewards (NaN: files
+    without a ``rewards`` array)."""
+    reward = td["next", "reward"].reshape(-1).double()
+    if not torch.isfinite(reward).all():
+        return None
+    _, index = torch.unique_consecutive(td["episode"].reshape(-1), return_inverse=True)
+    return torch.zeros(int(index.max()) + 1, dtype=torch.float64).index_add_(0, index, reward)
 
 
 def select_episodes(td: TensorDictBase, count: int) -> TensorDictBase:

@@ -7,11 +7,14 @@ go through Minari's API and TorchRL's D4RL dataset class, and a dataset that is 
 """
 from __future__ import annotations
 
+import contextlib
 import io
 import os
 import pickle
 from pathlib import Path
+from typing import Iterator
 
+import gymnasium as gym
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -108,28 +111,75 @@ def _ted_demos(td: TensorDictBase, num_episodes: int | None, *, drop_done_transi
     return out
 
 
-def load_minari(dataset_id: str, *, num_episodes: int | None = None, download: bool = False) -> TensorDict:
-    """The first ``num_episodes`` episodes of a Minari dataset (e.g. ``mujoco/hopper/expert-v0``).
+@contextlib.contextmanager
+def _minari_root(root: str | os.PathLike | None) -> Iterator[str]:
+    """``$MINARI_DATASETS_PATH`` set to ``root`` while Minari reads (left as it is for None); yields the folder."""
+    previous = os.environ.get("MINARI_DATASETS_PATH")
+    if root is not None:
+        os.environ["MINARI_DATASETS_PATH"] = str(root)
+    try:
+        yield os.environ.get("MINARI_DATASETS_PATH", "~/.minari/datasets")
+    finally:
+        if root is not None:
+            if previous is None:
+                os.environ.pop("MINARI_DATASETS_PATH")
+            else:
+                os.environ["MINARI_DATASETS_PATH"] = previous
 
-    Reads ``$MINARI_DATASETS_PATH`` (default ``~/.minari/datasets``); ``download=True`` lets Minari fetch a
-    missing dataset. Episodes are read with Minari's own API: TorchRL 0.15's ``MinariExperienceReplay``
-    conversion returned all-zero observations for datasets written by minari 0.5, which would train silently
-    on nothing.
-    """
+
+def open_minari(dataset_id: str, *, root: str | os.PathLike | None = None, download: bool = False):
+    """The ``minari.MinariDataset`` ``dataset_id`` from the datasets folder ``root`` (None:
+    ``$MINARI_DATASETS_PATH``, default ``~/.minari/datasets``); ``download=True`` lets Minari fetch it there."""
     try:
         import minari
     except ImportError as err:
         raise DataError(f"data.source=minari needs the minari package: pip install minari h5py ({err})") from None
-    try:
-        if download:
-            minari.download_dataset(dataset_id)
-        dataset = minari.load_dataset(dataset_id)
-    except Exception as err:
-        where = os.environ.get("MINARI_DATASETS_PATH", "~/.minari/datasets")
-        raise DataError(
-            f"data.dataset_id: Minari dataset '{dataset_id}' could not be loaded from {where} ({type(err).__name__}); "
-            f"run `minari download {dataset_id}` where there is internet and copy it there"
-        ) from None
+    with _minari_root(root) as where:
+        try:
+            if download:
+                minari.download_dataset(dataset_id)
+            return minari.load_dataset(dataset_id)
+        except Exception as err:
+            raise DataError(
+                f"data.dataset_id: Minari dataset '{dataset_id}' could not be loaded from {where} ({type(err).__name__}); "
+                f"run `minari download {dataset_id}` where there is internet and copy it there"
+            ) from None
+
+
+def minari_env_spec(dataset_id: str, *, root: str | os.PathLike | None = None):
+    """The ``gymnasium`` ``EnvSpec`` a Minari dataset recorded of the env it came from (None: it recorded none)."""
+    return open_minari(dataset_id, root=root).env_spec
+
+
+def check_minari_spaces(dataset_id: str, *, obs_dim: int, action_dim: int, action_low: torch.Tensor,
+                        action_high: torch.Tensor, observation_low: torch.Tensor | None = None,
+                        observation_high: torch.Tensor | None = None, root: str | os.PathLike | None = None) -> None:
+    """A one-line :class:`DataError` naming both spaces when the observation or action space a Minari dataset
+    recorded differs from the task's in shape or bounds (observation bounds only where the task declares them)."""
+    dataset = open_minari(dataset_id, root=root)
+    wanted = {"observation": ((obs_dim,), observation_low, observation_high),
+              "action": ((action_dim,), action_low, action_high)}
+    for role, space in (("observation", dataset.observation_space), ("action", dataset.action_space)):
+        shape, low, high = wanted[role]
+        env_space = f"shape is {shape}" if low is None else f"space is {gym.spaces.Box(low.numpy(), high.numpy())}"
+        recorded = getattr(space, "shape", None)
+        same = recorded == shape and (low is None or (
+            torch.equal(torch.as_tensor(space.low, dtype=torch.float32), low)
+            and torch.equal(torch.as_tensor(space.high, dtype=torch.float32), high)))
+        if not same:
+            raise DataError(f"data.dataset_id: Minari dataset '{dataset_id}' records the {role} space {space}, but "
+                            f"the env's {role} {env_space}")
+
+
+def load_minari(dataset_id: str, *, num_episodes: int | None = None, download: bool = False,
+                root: str | os.PathLike | None = None) -> TensorDict:
+    """The first ``num_episodes`` episodes of a Minari dataset (e.g. ``mujoco/hopper/expert-v0``) in the datasets
+    folder ``root`` (:func:`open_minari`).
+
+    Episodes are read with Minari's own API: TorchRL 0.15's ``MinariExperienceReplay`` conversion returned all-zero
+    observations for datasets written by minari 0.5, which would train silently on nothing.
+    """
+    dataset = open_minari(dataset_id, root=root, download=download)
     episodes = []
     for i, ep in enumerate(dataset.iterate_episodes()):
         if num_episodes is not None and i >= num_episodes:

@@ -34,6 +34,7 @@ from tensordict import TensorDictBase  # noqa: E402
 from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+from ccil_rl.errors import SavedRunError  # noqa: E402
 from ccil_rl.methods import METHOD_NAMES  # noqa: E402
 from ccil_rl.evaluation import alive_steps, perturbed_env  # noqa: E402
 from ccil_rl.labels.neighbours import nearest_rows  # noqa: E402
@@ -89,6 +90,8 @@ def measure(args: argparse.Namespace) -> dict:
     observations = demos["observation"]
     scale = make_policy(cfg, task, observations).module.obs_norm.scale  # the policies' own input units
     reference = observations / scale
+    if task.make_expert is None:
+        raise SavedRunError(f"drift onset measures against the task's expert; task '{task.name}' has none")
     expert = task.make_expert()
     perturbation = {"observation": 0.0 if args.clean else float(cfg.eval.observation_noise),
                     "action": 0.0 if args.clean else float(cfg.eval.action_noise)}

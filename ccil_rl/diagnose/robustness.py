@@ -29,7 +29,7 @@ from ccil_rl.run.aggregate import aggregate_robustness, certificate_fraction
 from ccil_rl.run.robustness import certify_labels, measure_robustness
 from ccil_rl.run.stages import generate_labels
 from ccil_rl.saved_runs import check_regenerated_labels, load_saved_dynamics, load_saved_policy
-from ccil_rl.tasks import get_task
+from ccil_rl.run.task import make_task
 from ccil_rl.training import flush_denormals
 
 COMMAND = "python -m ccil_rl.diagnose robustness"  # noted in the results as what measured the figures
@@ -54,7 +54,7 @@ def main(args: argparse.Namespace) -> None:
         cfg.robustness.episodes = args.episodes
     torch.set_num_threads(cfg.threads or torch.get_num_threads())
     flush_denormals()
-    task = get_task(cfg.task.name)
+    task = make_task(cfg)
     demos = load_demonstrations(args.run_dir / "demos.npz")
     per_seed = []
     for seed in tqdm(results["seeds"], desc=f"robustness of {task.name}"):

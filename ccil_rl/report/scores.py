@@ -9,9 +9,11 @@ from ccil_rl.schema import Results
 
 
 def expert_score(result: Results) -> tuple[float | None, str]:
-    """The expert return used for normalisation and where it comes from: measured, else the paper's."""
+    """The expert return used for normalisation and where it comes from: measured (or the demonstrations' own
+    returns where the expert was not evaluated), else the paper's."""
     if result["expert"]["return_mean"] is not None:
-        return result["expert"]["return_mean"], "measured"
+        from_data = result["expert"].get("source") == "demonstrations"
+        return result["expert"]["return_mean"], "demonstrations' returns" if from_data else "measured"
     published = PUBLISHED.get(result["task"], {}).get("expert")
     return (published, "published D4RL expert") if published is not None else (None, "none")
 

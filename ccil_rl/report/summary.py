@@ -46,6 +46,8 @@ def _expert_cell(row: _Row) -> str:
     expert = row.result["expert"]
     if expert["return_mean"] is None:
         return "–"
+    if expert.get("source") == "demonstrations":
+        return f"{expert['return_mean']:.0f} (demonstrations)"
     return f"{expert['return_mean']:.0f}" + ("" if expert["success_rate"] is None else f", {pct(expert['success_rate'])}")
 
 

@@ -27,7 +27,8 @@ from ccil_rl.run.cache import SeedCache, load_finished_seed, run_key
 from ccil_rl.run.factories import check_logger_backend
 from ccil_rl.run.seed import run_seed
 from ccil_rl.run.stages import cached_demonstrations
-from ccil_rl.tasks import TASKS, TaskSpec, get_task
+from ccil_rl.run.task import make_task
+from ccil_rl.tasks import TASKS, TaskSpec
 from ccil_rl.training import subnormals_flushed
 
 __all__ = ["run", "run_seed"]
@@ -42,7 +43,7 @@ def run(cfg: DictConfig, run_dir: str | Path) -> dict:
 
 def _run(cfg: DictConfig, run_dir: Path) -> dict:
     validate_config(cfg)
-    task = get_task(cfg.task.name)
+    task = make_task(cfg)
     if cfg.video and task.animate is None:
         raise ConfigError(f"video: no animation for task '{task.name}' (available for: "
                           f"{', '.join(sorted(n for n, t in TASKS.items() if t.animate is not None))})")

@@ -10,6 +10,7 @@ import torchrl
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 
+from ccil_rl.data.demos import episode_returns
 from ccil_rl.methods import comparisons
 from ccil_rl.schema import Results
 from ccil_rl.stats import paired_permutation_test, summarize
@@ -70,9 +71,6 @@ def gathered_timings(per_seed: list[dict]) -> dict[str, float]:
 def aggregate(cfg: DictConfig, task: TaskSpec, seeds: list[int], per_seed: list[dict], demos: TensorDictBase,
               timings: dict[str, float]) -> Results:
     """The ``results.json`` document (:class:`ccil_rl.schema.Results`) from per-seed results."""
-    expert_rows = [r["expert"] for r in per_seed if r["expert"] is not None]
-    expert_returns = [r["return_mean"] for r in expert_rows]
-    expert_success = [r["success_rate"] for r in expert_rows if r["success_rate"] is not None]
     methods = {}
     for method in cfg.methods:
         rows = [r["methods"][method] for r in per_seed]
@@ -120,7 +118,7 @@ def aggregate(cfg: DictConfig, task: TaskSpec, seeds: list[int], per_seed: list[
         "config": OmegaConf.to_container(cfg, resolve=True),
         "environment": run_environment(per_seed),
         "demonstrations": {"episodes": int(demos["episode"].unique().numel()), "transitions": int(demos.shape[0])},
-        "expert": {"return_mean": _mean(expert_returns), "success_rate": _mean(expert_success), **_rate_at_end(expert_rows)},
+        "expert": expert_row(per_seed, demos),
         "methods": methods,
         "comparisons": compared,
         "labels": labels,
@@ -130,6 +128,22 @@ def aggregate(cfg: DictConfig, task: TaskSpec, seeds: list[int], per_seed: list[
         "timings_s": timings,
         **({"stage_parts_s": parts} if (parts := stage_parts(per_seed)) else {}),
     }
+
+
+def expert_row(per_seed: list[dict], demos: TensorDictBase) -> dict:
+    """The expert's row: its evaluation over the seeds (``source: evaluation``) or, where it was not evaluated
+    (no expert, or ``data.evaluate_expert=false``), the demonstrations' own mean episode return
+    (``source: demonstrations``, over their own episodes and lengths); None where the data hold no rewards."""
+    rows = [r["expert"] for r in per_seed if r["expert"] is not None]
+    if rows:
+        return {"return_mean": _mean([r["return_mean"] for r in rows]),
+                "success_rate": _mean([r["success_rate"] for r in rows if r["success_rate"] is not None]),
+                **_rate_at_end(rows), "source": "evaluation"}
+    returns = episode_returns(demos)
+    if returns is None:
+        return {"return_mean": None, "success_rate": None, "source": None}
+    return {"return_mean": float(returns.mean()), "success_rate": None, "source": "demonstrations",
+            "episodes": int(returns.numel())}
 
 
 def _rate_at_end(rows: list[dict]) -> dict:
@@ -176,6 +190,8 @@ def format_table(results: dict) -> str:
     exp = results["expert"]
     succ = lambda s: "-" if s is None else f"{100 * s:.1f}%"
     expert_cell = "not evaluated" if exp["return_mean"] is None else f"{exp['return_mean']:.2f}"
+    if exp.get("source") == "demonstrations":
+        expert_cell = f"{expert_cell} (demonstrations' own)"
     lines.append(f"{'expert':<10}{expert_cell:>34}{succ(exp['success_rate']):>10}")
     for name, m in results["methods"].items():
         cell = f"{m['return_mean']:.2f} ± {m['return_std']:.2f}"

@@ -38,7 +38,7 @@ def run_seed(cfg: DictConfig, task: TaskSpec, demos: TensorDictBase, seed: int, 
     timer, log = StageTimer(), partial(say, cfg, task, seed)
     eval_seed = cfg.eval.seed_offset + seed
     result: dict[str, Any] = {"seed": seed, "expert": None, "methods": {}}
-    if cfg.data.evaluate_expert:
+    if cfg.data.evaluate_expert and task.make_expert is not None:
         log("evaluating the expert")
         with timer("evaluation"):
             result["expert"] = cache.get_or_compute_json(

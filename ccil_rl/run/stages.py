@@ -21,14 +21,16 @@ from ccil_rl.data.buffers import BC_KEYS, DYNAMICS_KEYS, make_buffer
 from ccil_rl.data.demos import (
     collect_demonstrations,
     load_demonstrations,
+    num_episodes,
     save_demonstrations,
     select_episodes,
     split_episodes,
     validate_demonstrations,
 )
 from ccil_rl.data import memory
-from ccil_rl.data.loaders import load_d4rl, load_minari, load_release_pickle
+from ccil_rl.data.loaders import check_minari_spaces, load_d4rl, load_minari, load_release_pickle
 from ccil_rl.datasets import paper_data_path
+from ccil_rl.errors import ConfigError
 from ccil_rl.evaluation import evaluate_policy
 from ccil_rl.labels.labeler import oracle_label_error
 from ccil_rl.methods import BufferSettings, get_method, training_set
@@ -48,30 +50,47 @@ def episode_steps(cfg: DictConfig, task: TaskSpec) -> int:
     return min(task.horizon, cap) if cap else task.horizon
 
 
-def prepare_demonstrations(cfg: DictConfig, task: TaskSpec) -> TensorDictBase:
-    """The expert demonstrations: collected with the task's expert, or loaded from ``data.path``."""
+def demonstration_count(cfg: DictConfig, task: TaskSpec) -> int | None:
+    """Episodes to use: ``task.demos``, else the task's count, capped by the budget; None: all the data hold."""
     count = cfg.task.demos or task.num_demos
     if cfg.budget.demos is not None:
-        count = min(count, cfg.budget.demos)
+        count = cfg.budget.demos if count is None else min(count, cfg.budget.demos)
+    return count
+
+
+def _bounds(task: TaskSpec) -> dict:
+    return {"obs_dim": task.obs_dim, "action_dim": task.action_dim, "action_low": task.action_low,
+            "action_high": task.action_high, "observation_low": task.observation_low,
+            "observation_high": task.observation_high}
+
+
+def prepare_demonstrations(cfg: DictConfig, task: TaskSpec) -> TensorDictBase:
+    """The expert demonstrations: collected with the task's expert, or loaded from ``data.path``."""
+    count = demonstration_count(cfg, task)
     if cfg.data.source in ("release_pickle", "minari", "d4rl"):
+        if cfg.data.source == "minari":
+            check_minari_spaces(cfg.data.dataset_id, root=cfg.data.root, **_bounds(task))
         loaded = {
             "release_pickle": lambda: load_release_pickle(cfg.data.path),
-            "minari": lambda: load_minari(cfg.data.dataset_id, num_episodes=count),
+            "minari": lambda: load_minari(cfg.data.dataset_id, num_episodes=count, root=cfg.data.root),
             "d4rl": lambda: load_d4rl(cfg.data.dataset_id, num_episodes=count, root=cfg.data.root),
         }[cfg.data.source]()
-        validate_demonstrations(
-            loaded, obs_dim=task.obs_dim, action_dim=task.action_dim,
-            action_low=task.action_low, action_high=task.action_high, source=f"data.source={cfg.data.source}",
-        )
-        return select_episodes(loaded, min(count, int(loaded["episode"].unique().numel())))
+        validate_demonstrations(loaded, **_bounds(task), source=f"data.source={cfg.data.source}")
+        return select_episodes(loaded, min(count or num_episodes(loaded), num_episodes(loaded)))
     if cfg.data.source in ("npz", "d4rl_paper"):
         path = cfg.data.path if cfg.data.source == "npz" else paper_data_path(task.name)
         demos = load_demonstrations(path)
         validate_demonstrations(
-            demos, obs_dim=task.obs_dim, action_dim=task.action_dim,
-            action_low=task.action_low, action_high=task.action_high, source="data.path" if cfg.data.source == "npz" else f"data.source=d4rl_paper ({path})",
+            demos, **_bounds(task),
+            source="data.path" if cfg.data.source == "npz" else f"data.source=d4rl_paper ({path})",
         )
-        return select_episodes(demos, min(count, int(demos["episode"].unique().numel())))
+        return select_episodes(demos, min(count or num_episodes(demos), num_episodes(demos)))
+    if task.make_expert is None:
+        raise ConfigError(f"data.source: task '{task.name}' has no expert to collect demonstrations with; give "
+                          "data=npz data.path=FILE, data=minari data.dataset_id=ID (or task.expert=module:function)")
+    if count is None:
+        raise ConfigError(f"task.demos: task '{task.name}' has no demonstration count; give task.demos=N episodes "
+                          "to collect with its expert")
     steps = episode_steps(cfg, task)
     env = task.make_env(count, cfg.data.seed)
     memory.check_demonstrations_fit(count, steps, memory.rollout_bytes_per_step(env), available=memory.available_memory())
