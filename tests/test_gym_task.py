@@ -89,3 +89,11 @@ def test_a_minari_dataset_alone_names_its_env(tmp_path):
     assert cfg.task.name == "gym"  # no task given: data=minari picks the generic one
     results = run(cfg, tmp_path / "run")
     _check_results(results, "gym:Pendulum-v1", [float(e["rewards"].sum()) for e in episodes])
+
+
+def test_the_committed_comparison_has_the_results_schema():
+    path = REPO_ROOT / "results" / "gym" / "InvertedDoublePendulum-v5.json"
+    results = json.loads(path.read_text())
+    assert schema_problems(results, schema.Results) == []
+    assert results["seeds"] == [100, 101, 102, 103, 104] and results["budget"] == "paper"
+    assert all(m["per_seed"][0]["episodes"] == 100 for m in results["methods"].values())
