@@ -70,9 +70,19 @@ def evaluate_policy(
                         transforms=transforms)
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         rollout = env.rollout(max_steps, policy, break_when_any_done=False)
+    env.close()
+    return episode_figures(rollout, success_fn, final_success_fn)
+
+
+def episode_figures(
+    rollout: TensorDictBase,
+    success_fn: Callable[[TensorDictBase], torch.Tensor] | None = None,
+    final_success_fn: Callable[[TensorDictBase], torch.Tensor] | None = None,
+) -> dict:
+    """:func:`evaluate_policy`'s figures of a ``[episodes, T]`` rollout: returns, success and their means."""
+    episodes = rollout.shape[0]
     returns = episode_returns(rollout)
     success = success_fn(rollout).float() if success_fn is not None else None
-    env.close()
     out = {
         "returns": returns.tolist(),
         "return_mean": float(returns.mean()),

@@ -76,6 +76,17 @@ def perturbation_sweep(evaluate: Callable[[str, float], dict], levels: dict[str,
     return sweep
 
 
+UNPERTURBED = ("none", 0.0)
+
+
+def sweep_conditions(levels: dict[str, list[float]]) -> list[tuple[str, float]]:
+    """The distinct evaluations a :func:`perturbation_sweep` of ``levels`` makes: ``(kind, size)`` for every
+    non-zero size, and :data:`UNPERTURBED` once for size 0, the level every kind shares."""
+    conditions = [UNPERTURBED] if any(size == 0 for sizes in levels.values() for size in sizes) else []
+    return list(dict.fromkeys(conditions + [(kind, float(size)) for kind, sizes in levels.items()
+                                            for size in sizes if size != 0]))
+
+
 def _local_norm(fn: Callable[[torch.Tensor], torch.Tensor], x: torch.Tensor, iterations: int) -> torch.Tensor:
     return jacobian_spectral_norm(fn, x, iterations=iterations, generator=torch.Generator().manual_seed(0))
 

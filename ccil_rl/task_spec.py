@@ -24,6 +24,9 @@ class TaskSpec:
         success_fn: ``[B, T]`` rollout -> ``[B]`` bool success per episode (None: no success metric).
         final_success_fn: a stricter success reported beside ``success_fn`` (``success_rate_at_end``), e.g.
             MetaWorld's flag at the episode's last step; None: not reported.
+        make_blocked_env: ``make_blocked_env(blocks, episodes, seed)`` -> one env of ``blocks × episodes`` rows
+            whose every block plays the episodes of ``make_env(episodes, seed)`` (:mod:`ccil_rl.envs.blocks`), for
+            evaluations run side by side; None: each evaluation gets its own env.
         successful_demos_only: discard demonstration episodes that fail ``success_fn`` and roll more.
         animate: draws one episode's observations to a file (``video=true``); None: no animation.
         true_dynamics: exact one-step map ``(obs, action) -> next_obs`` where the project owns the
@@ -53,5 +56,6 @@ class TaskSpec:
     oracle_dynamics: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None
     kick_velocity: tuple[int, ...] | str | None = None
     final_success_fn: Callable[[TensorDictBase], torch.Tensor] | None = None
+    make_blocked_env: Callable[[int, int, int], EnvBase] | None = None
     observation_low: torch.Tensor | None = None
     observation_high: torch.Tensor | None = None

@@ -132,13 +132,23 @@ class StateKick(Transform):
         if self.steps != self.at_step or self.magnitude == 0:
             return next_tensordict
         if self.velocity == "qvel":
-            for sub_env in self.parent.base_env._env.envs:
-                qvel = sub_env.unwrapped.data.qvel
-                kick = torch.randn(qvel.shape, generator=self.generator, dtype=torch.float64).numpy()
-                qvel += self.magnitude * kick
-            return next_tensordict
-        state = next_tensordict.get("state").clone()
-        rows = state[..., self.velocity]
-        state[..., self.velocity] = rows + self.magnitude * torch.randn(rows.shape, generator=self.generator, dtype=rows.dtype)
-        next_tensordict.set("state", state)
+            kick_qvel(self.parent.base_env._env.envs, self.magnitude, self.generator)
+        else:
+            next_tensordict.set("state", kick_state(next_tensordict.get("state"), self.velocity, self.magnitude,
+                                                    self.generator))
         return next_tensordict
+
+
+def kick_state(state: torch.Tensor, velocity: Sequence[int], magnitude: float, generator: torch.Generator) -> torch.Tensor:
+    """A copy of ``state`` with ``magnitude·N(0, I)`` from ``generator`` added at the ``velocity`` indices."""
+    state = state.clone()
+    rows = state[..., velocity]
+    state[..., velocity] = rows + magnitude * torch.randn(rows.shape, generator=generator, dtype=rows.dtype)
+    return state
+
+
+def kick_qvel(sub_envs: Sequence, magnitude: float, generator: torch.Generator) -> None:
+    """Add ``magnitude·N(0, I)`` from ``generator`` to ``data.qvel`` of each gymnasium MuJoCo env in turn."""
+    for sub_env in sub_envs:
+        qvel = sub_env.unwrapped.data.qvel
+        qvel += magnitude * torch.randn(qvel.shape, generator=generator, dtype=torch.float64).numpy()

@@ -17,6 +17,7 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 
 from ccil_rl.envs import drone
+from ccil_rl.envs.blocks import replayed_blocks
 from ccil_rl.experts.drone import RELEASE_ACTUATION_NOISE_RPM, make_drone_expert
 from ccil_rl.task_spec import TaskSpec
 
@@ -61,6 +62,7 @@ def _drone_task(name: str, course: str, tolerance: float, num_demos: int, descri
     return TaskSpec(
         name=name,
         make_env=make_env,
+        make_blocked_env=replayed_blocks(make_env),
         make_expert=partial(make_drone_expert, RELEASE_ACTUATION_NOISE_RPM),
         num_demos=num_demos,
         horizon=drone.EPISODE_STEPS,

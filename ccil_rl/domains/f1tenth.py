@@ -12,6 +12,7 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 
 from ccil_rl.envs import f1tenth
+from ccil_rl.envs.blocks import replayed_blocks
 from ccil_rl.experts.f1tenth import make_f1tenth_expert
 from ccil_rl.task_spec import TaskSpec
 
@@ -32,6 +33,7 @@ TASKS: dict[str, TaskSpec] = {
     "f1tenth": TaskSpec(
         name="f1tenth",
         make_env=_make_env,
+        make_blocked_env=replayed_blocks(_make_env),
         make_expert=make_f1tenth_expert,
         num_demos=1,
         horizon=f1tenth.EPISODE_STEPS,

@@ -11,6 +11,7 @@ from functools import partial
 import torch
 from torchrl.envs import EnvBase
 
+from ccil_rl.envs.blocks import reseeded_blocks
 from ccil_rl.envs.mujoco import DIMS, EPISODE_STEPS, GYM_IDS, MujocoOracle, make_mujoco_env
 from ccil_rl.experts.sac import load_sac_expert
 from ccil_rl.task_spec import TaskSpec
@@ -42,9 +43,11 @@ def _oracle_factory(task: str):
 
 def _mujoco_task(task: str) -> TaskSpec:
     obs_dim, action_dim = DIMS[task]
+    make_env = _env_factory(task)
     return TaskSpec(
         name=task,
-        make_env=_env_factory(task),
+        make_env=make_env,
+        make_blocked_env=reseeded_blocks(make_env),
         make_expert=partial(load_sac_expert, task),
         num_demos=NUM_DEMOS[task],
         horizon=EPISODE_STEPS,

@@ -8,6 +8,7 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 
 from ccil_rl.envs import pendulum
+from ccil_rl.envs.blocks import replayed_blocks
 from ccil_rl.experts.pendulum import make_pendulum_expert
 from ccil_rl.task_spec import TaskSpec
 from ccil_rl.video import animate_pendulum
@@ -26,6 +27,7 @@ def _pendulum_task(name: str, discontinuous: bool, num_demos: int, description: 
     return TaskSpec(
         name=name,
         make_env=make_env,
+        make_blocked_env=replayed_blocks(make_env),
         make_expert=make_pendulum_expert,
         num_demos=num_demos,
         horizon=pendulum.EPISODE_STEPS,

@@ -2,19 +2,17 @@
 observation and action perturbations and kicks, and the Theorem 4.2/4.3 certificates of the labels."""
 from __future__ import annotations
 
-from functools import partial
-
 import torch
 from omegaconf import DictConfig
 from tensordict import TensorDictBase
 
-from ccil_rl.evaluation import evaluate_policy
+from ccil_rl.blocked_evaluation import Block, evaluate_blocks
 from ccil_rl.modules.dynamics import ResidualDynamics
-from ccil_rl.robustness import LABEL_ACTION_CAVEAT, label_action_error, label_certificates, perturbation_sweep
+from ccil_rl.robustness import (LABEL_ACTION_CAVEAT, UNPERTURBED, label_action_error, label_certificates,
+                                perturbation_sweep, sweep_conditions)
 from ccil_rl.run.stages import episode_steps
 from ccil_rl.run.timing import StageTimer
 from ccil_rl.tasks import TaskSpec
-from ccil_rl.transforms import StateKick
 
 
 def measure_robustness(
@@ -23,9 +21,9 @@ def measure_robustness(
 ) -> tuple[dict, dict | None]:
     """The robustness figures of one seed and its labels' certificate (None where it cannot be checked).
 
-    ``timer`` receives the parts' seconds: ``label_action_error``, ``perturbation_<kind>`` per kind,
-    ``certificate_simulator`` (every call of the true dynamics or the simulator, finite differences included)
-    and ``certificate`` (the whole check)."""
+    ``timer`` receives the parts' seconds: ``label_action_error``, ``perturbation`` (every method's sweep, all
+    kinds and levels in one blocked evaluation), ``certificate_simulator`` (every call of the true dynamics or
+    the simulator, finite differences included) and ``certificate`` (the whole check)."""
     timer = timer or StageTimer()
     figures = robustness_figures(cfg, task, policies, labels, eval_seed, timer)
     with timer("certificate"):
@@ -56,27 +54,29 @@ def robustness_figures(
         levels["kick"] = list(cfg.robustness.kick_levels)
     with timer("label_action_error"):
         errors = {m: label_action_error(p, labels) for m, p in policies.items()} if labels is not None else None
-    return {
-        "label_action_error": errors,
-        "label_action_error_caveat": LABEL_ACTION_CAVEAT,
-        "perturbation": {m: perturbation_sweep(partial(perturbed_return, cfg, task, p, eval_seed, timer), levels)
-                         for m, p in policies.items()},
-    }
+    with timer("perturbation"):
+        sweeps = perturbation_sweeps(cfg, task, policies, eval_seed, levels)
+    return {"label_action_error": errors, "label_action_error_caveat": LABEL_ACTION_CAVEAT, "perturbation": sweeps}
 
 
-def perturbed_return(cfg: DictConfig, task: TaskSpec, policy: torch.nn.Module, eval_seed: int, timer: StageTimer,
-                     kind: str, size: float) -> dict:
-    """``robustness.episodes`` evaluation episodes with one perturbation: observation or action noise of ``size``,
-    or a velocity kick of ``size`` halfway through (seconds to ``timer`` as ``perturbation_<kind>``)."""
-    with timer(f"perturbation_{kind}"):
-        return _perturbed_return(cfg, task, policy, eval_seed, kind, size)
-
-
-def _perturbed_return(cfg: DictConfig, task: TaskSpec, policy: torch.nn.Module, eval_seed: int, kind: str,
-                      size: float) -> dict:
+def perturbation_sweeps(cfg: DictConfig, task: TaskSpec, policies: dict[str, torch.nn.Module], eval_seed: int,
+                        levels: dict[str, list[float]]) -> dict[str, dict]:
+    """Every method's :func:`~ccil_rl.robustness.perturbation_sweep` of ``levels``: ``robustness.episodes``
+    episodes per level, observation or action noise of its size or a velocity kick of its size halfway through,
+    all methods and levels as the blocks of one blocked evaluation."""
     steps = episode_steps(cfg, task)
-    kick = (StateKick(size, max(1, steps // 2), task.kick_velocity, seed=eval_seed),) if kind == "kick" else ()
-    return evaluate_policy(
-        task.make_env, policy, episodes=cfg.robustness.episodes, max_steps=steps, seed=eval_seed,
-        success_fn=task.success_fn, observation_noise=size if kind == "observation" else 0.0,
-        action_noise=size if kind == "action" else 0.0, transforms=kick)
+    conditions = sweep_conditions(levels)
+    blocks = [_block(policy, kind, size, steps) for policy in policies.values() for kind, size in conditions]
+    figures = iter(evaluate_blocks(task, blocks, episodes=cfg.robustness.episodes, max_steps=steps, seed=eval_seed))
+    sweeps = {}
+    for method in policies:
+        measured = {condition: next(figures) for condition in conditions}
+        sweeps[method] = perturbation_sweep(lambda kind, size: measured[(kind, size) if size else UNPERTURBED], levels)
+    return sweeps
+
+
+def _block(policy: torch.nn.Module, kind: str, size: float, steps: int) -> Block:
+    if kind == "kick":
+        return Block(policy, kick=size, kick_at_step=max(1, steps // 2))
+    return Block(policy, observation_noise=size if kind == "observation" else 0.0,
+                 action_noise=size if kind == "action" else 0.0)

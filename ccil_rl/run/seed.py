@@ -3,7 +3,7 @@ method's policy and evaluation, robustness."""
 from __future__ import annotations
 
 import sys
-from functools import partial
+from functools import cache as cache_once, partial
 from pathlib import Path
 from typing import Any
 
@@ -57,21 +57,24 @@ def run_seed(cfg: DictConfig, task: TaskSpec, demos: TensorDictBase, seed: int, 
         with timer("labels"):
             labels, result["labels"] = cache.get_or_compute_labels(
                 lambda: stages.generate_labels(demos, cfg.labels, task, model=model, seed=seed))
-    policies = {}
+    policies, steps = {}, {}
     for method in cfg.methods:
-        log(f"training and evaluating {method}")
+        log(f"training {method}")
         with timer("policies"):
-            policy, steps = stages.train_policy(
+            policies[method], steps[method] = stages.train_policy(
                 method, demos, labels, cfg, task, seed=seed, logger=make_logger(cfg, run_dir, seed, method),
                 progress=cfg.progress, evaluation=stages.validation_probe(cfg, task, seed),
                 checkpoint_dir=cache.path(f"{method}_policy"))
-        save_tensors(run_dir / f"seed{seed}_{method}.pt", policy.state_dict())
-        with timer("evaluation"):
-            scores = cache.get_or_compute_json(f"{method}_evaluation",
-                                               partial(stages.evaluate, cfg, task, policy, eval_seed))
-        result["methods"][method] = {**scores, "optim_steps": steps}
-        policies[method] = policy
-        if cfg.video:
+        save_tensors(run_dir / f"seed{seed}_{method}.pt", policies[method].state_dict())
+    log("evaluating the policies")
+    with timer("evaluation"):
+        # one blocked evaluation of every policy, made at the first method whose scores are not cached yet
+        evaluations = cache_once(partial(stages.evaluate_methods, cfg, task, policies, eval_seed))
+        for method in cfg.methods:
+            scores = cache.get_or_compute_json(f"{method}_evaluation", lambda: evaluations()[method])
+            result["methods"][method] = {**scores, "optim_steps": steps[method]}
+    if cfg.video:
+        for method, policy in policies.items():
             record_video(task, policy, run_dir / "videos" / f"seed{seed}_{method}.gif", seed=eval_seed,
                          steps=stages.episode_steps(cfg, task))
     if cfg.robustness.enabled:

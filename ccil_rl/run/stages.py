@@ -27,6 +27,7 @@ from ccil_rl.data.demos import (
     split_episodes,
     validate_demonstrations,
 )
+from ccil_rl.blocked_evaluation import Block, evaluate_blocks
 from ccil_rl.data import memory
 from ccil_rl.data.loaders import check_minari_spaces, load_d4rl, load_minari, load_release_pickle
 from ccil_rl.datasets import paper_data_path
@@ -313,6 +314,15 @@ def evaluate(cfg: DictConfig, task: TaskSpec, policy: torch.nn.Module, seed: int
         success_fn=task.success_fn, final_success_fn=task.final_success_fn,
         observation_noise=cfg.eval.observation_noise, action_noise=cfg.eval.action_noise,
     )
+
+
+def evaluate_methods(cfg: DictConfig, task: TaskSpec, policies: dict[str, torch.nn.Module], seed: int) -> dict[str, dict]:
+    """:func:`evaluate` of every method's policy, the policies side by side as the blocks of one blocked evaluation
+    (the same figures as one call each)."""
+    blocks = [Block(policy, cfg.eval.observation_noise, cfg.eval.action_noise) for policy in policies.values()]
+    figures = evaluate_blocks(task, blocks, episodes=cfg.budget.eval_episodes, max_steps=episode_steps(cfg, task),
+                              seed=seed, final_success=True)
+    return dict(zip(policies, figures))
 
 
 def validation_return(task: TaskSpec, seed: int, episodes: int, max_steps: int, policy: torch.nn.Module) -> dict:
