@@ -24,6 +24,7 @@ from ccil_rl.config_fields import (
 from ccil_rl.errors import check
 from ccil_rl.methods import METHOD_NAMES
 from ccil_rl.labels.labeler import INITS as LABEL_INITS, MODES, SOLVERS
+from ccil_rl.protocol.candidates import axes_from_config
 from ccil_rl.objectives.continuity import CONTINUITY, NoContinuity, continuity_node, make_continuity, unflatten_dynamics
 from ccil_rl.transforms import NOISE_MODES
 
@@ -214,6 +215,23 @@ class LoggerConfig:
 
 
 @dataclass
+class ProtocolConfig:
+    development_seeds: list[int] = setting([0, 1, 2, 3, 4], "the seeds every choice is made on (python -m "
+                                           "ccil_rl.protocol.select)", non_empty_list(lambda s: s >= 0, "a non-empty "
+                                                                                      "list of non-negative seeds", -1))
+    development_seed_offset: int = setting(50_000, "evaluation env seeds of a selection's runs: offset + seed, away "
+                                           "from every held-out evaluation episode")
+    held_out_seeds: list[int] = setting(list(range(100, 110)), "the seeds of the published figures: a run with any "
+                                        "of them on budget=paper|paper_capped must use the task's recorded settings")
+    records: Optional[str] = setting(None, "folder of the selection records; null: results/selection of the "
+                                     "repository")
+    allow_override: bool = setting(False, "let a held-out run use settings other than its record's; its results "
+                                   "are marked as overridden")
+    candidates: list[Any] = setting([], "the declared candidate set: axes {name, judge, options} decided in order "
+                                    "(conf/protocol/default.yaml; docs/protocol.md)")
+
+
+@dataclass
 class Config:
     task: TaskConfig = group(TaskConfig, "the task and its demonstration count")
     data: DataConfig = group(DataConfig, "the demonstrations")
@@ -225,6 +243,8 @@ class Config:
     budget: BudgetConfig = group(BudgetConfig, "seeds, episodes and training caps (conf/budget/<name>.yaml)")
     robustness: RobustnessConfig = group(RobustnessConfig, "the optional robustness measurements")
     logger: LoggerConfig = group(LoggerConfig, "learning-curve logging", affects_results=False)
+    protocol: ProtocolConfig = group(ProtocolConfig, "how settings are chosen and held-out runs checked "
+                                     "(docs/protocol.md)", affects_results=False)
     methods: list[str] = setting(list(METHOD_NAMES), "the methods to train and compare",
                                  non_empty_list(lambda m: m in METHOD_NAMES,
                                                 f"a non-empty list drawn from {METHOD_NAMES}", "not-a-method"))
@@ -237,6 +257,10 @@ class Config:
                                      affects_results=False)
     video: bool = setting(False, "write one animated episode per method and seed to <run dir>/videos/",
                           affects_results=False)
+    shared_cache: Optional[str] = setting(None, "a folder runs share for what they would otherwise compute again: "
+                                          "collected demonstrations and finished dynamics models, each kept under a "
+                                          "key of what it depends on; null: the run directory's own cache",
+                                          affects_results=False)
     checkpoint_every: int = setting(1000, "optimiser steps between Trainer checkpoints (a killed run resumes from "
                                     "the last)", at_least(1, "a positive number of optimiser steps"),
                                     affects_results=False)
@@ -289,5 +313,6 @@ def validate_config(cfg: Any) -> None:
           sel.retrain)
     check(ev.observation_noise <= 1 and ev.action_noise <= 1, "eval.observation_noise/action_noise", "values in [0, 1]",
           (ev.observation_noise, ev.action_noise))
+    axes_from_config(cfg.protocol.candidates)
     seeds = cfg.seeds if cfg.seeds is not None else cfg.budget.seeds
     check(len(seeds) > 0 and len(set(seeds)) == len(seeds), "seeds", "a non-empty list of distinct integers", list(seeds))

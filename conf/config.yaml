@@ -8,6 +8,7 @@ defaults:
   - task: pendulum_cont
   - data: expert  # after the task, so that data=minari can choose task=gym
   - budget: default
+  - protocol: default
   - override hydra/launcher: parallel  # --multirun jobs in parallel processes; see conf/hydra/launcher for clusters
   - _self_
 

@@ -81,7 +81,9 @@ def test_every_field_with_a_rule_rejects_a_bad_value_with_an_error_naming_the_fi
 def test_the_hash_leaves_out_the_fields_it_always_left_out_and_a_later_field_at_its_earlier_value():
     # changing either set changes the hash of results already on disk
     outermost = {e.path for e in ENTRIES if not e.affects_results and "." not in e.path}
-    assert outermost == {"progress", "resume", "seeds", "logger", "threads", "video", "checkpoint_every"}
+    # (protocol and shared_cache came later; being out of the hash, they left every hash as it was)
+    assert outermost == {"progress", "resume", "seeds", "logger", "threads", "video", "checkpoint_every",
+                         "protocol", "shared_cache"}
     assert {e.path: e.earlier for e in ENTRIES if e.earlier is not CURRENT} == {
         "policy.obs_std_eps": 0.0, "task.env_id": None, "task.entry_point": None, "task.env_kwargs": {},
         "task.max_episode_steps": None, "task.success_key": None, "task.expert": None, "task.true_dynamics": None}

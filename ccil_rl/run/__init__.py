@@ -22,6 +22,7 @@ from ccil_rl.artifacts import file_lock, write_json
 from ccil_rl.config import validate_config
 from ccil_rl.data.demos import save_demonstrations
 from ccil_rl.errors import ConfigError
+from ccil_rl.protocol import check_protocol
 from ccil_rl.run.aggregate import aggregate, environment_info, gathered_timings
 from ccil_rl.run.cache import SeedCache, load_finished_seed, run_key
 from ccil_rl.run.factories import check_logger_backend
@@ -43,6 +44,7 @@ def run(cfg: DictConfig, run_dir: str | Path) -> dict:
 
 def _run(cfg: DictConfig, run_dir: Path) -> dict:
     validate_config(cfg)
+    protocol = check_protocol(cfg)  # before anything trains: held-out seeds run the recorded settings only
     task = make_task(cfg)
     if cfg.video and task.animate is None:
         raise ConfigError(f"video: no animation for task '{task.name}' (available for: "
@@ -56,8 +58,9 @@ def _run(cfg: DictConfig, run_dir: Path) -> dict:
     timings: dict[str, float] = defaultdict(float)
 
     t = time.perf_counter()
-    with file_lock(run_dir / "cache" / "demos.lock"):
-        demos = cached_demonstrations(cfg, task, run_dir / "cache")
+    demo_cache = Path(cfg.shared_cache) if cfg.shared_cache else run_dir / "cache"
+    with file_lock(demo_cache / "demos.lock"):
+        demos = cached_demonstrations(cfg, task, demo_cache)
         save_demonstrations(demos, run_dir / "demos.npz")
     timings["demos"] = time.perf_counter() - t
     # finished seeds are reused only for the same config and the very same demonstrations
@@ -66,6 +69,8 @@ def _run(cfg: DictConfig, run_dir: Path) -> dict:
     timings.update(gathered_timings(per_seed))  # the seeds' compute, reused ones included
     timings["total"] = time.perf_counter() - start  # this run's wall-clock: small when every seed was reused
     results = aggregate(cfg, task, seeds, per_seed, demos, dict(timings))
+    if protocol is not None:
+        results["protocol"] = protocol
     write_json(run_dir / "results.json", results)
     return results
 

@@ -108,3 +108,16 @@ class SeedCache:
             self.directory.parent.rmdir()
         except OSError:
             pass  # other seeds of this config are still in progress, or it is already gone
+
+
+def dynamics_store(cfg: DictConfig, demos: TensorDictBase, seed: int, cache: SeedCache) -> SeedCache:
+    """Where ``seed``'s dynamics model is trained and kept: with ``shared_cache`` set, in that folder under a key of
+    everything the dynamics stage reads (task, data, dynamics, the label type a bound selection ranks by, the
+    budget's caps, the demonstrations), so runs that differ only in later stages train it once; else ``cache``."""
+    if not cfg.shared_cache:
+        return cache
+    settings = {key: OmegaConf.to_container(cfg[key], resolve=True) for key in ("task", "data", "dynamics")}
+    settings.update(labels_mode=cfg.labels.mode, demos=cfg.budget.demos, max_episode_steps=cfg.budget.max_episode_steps,
+                    max_dynamics_steps=cfg.budget.max_dynamics_steps)
+    return SeedCache(Path(cfg.shared_cache) / f"dynamics-{short_hash(settings)}-{fingerprint(demos)}" / f"seed{seed}")
+

@@ -3,6 +3,7 @@ method's policy and evaluation, robustness."""
 from __future__ import annotations
 
 import sys
+from contextlib import nullcontext
 from functools import cache as cache_once, partial
 from pathlib import Path
 from typing import Any
@@ -10,10 +11,10 @@ from typing import Any
 from omegaconf import DictConfig
 from tensordict import TensorDictBase
 
-from ccil_rl.artifacts import save_tensors
+from ccil_rl.artifacts import file_lock, save_tensors
 from ccil_rl.methods import get_method
 from ccil_rl.run import stages
-from ccil_rl.run.cache import SeedCache
+from ccil_rl.run.cache import SeedCache, dynamics_store
 from ccil_rl.run.factories import make_logger
 from ccil_rl.run.robustness import measure_robustness
 from ccil_rl.run.timing import StageTimer
@@ -48,8 +49,10 @@ def run_seed(cfg: DictConfig, task: TaskSpec, demos: TensorDictBase, seed: int, 
         if cfg.labels.dynamics == "learned":
             log(f"training the dynamics model ({cfg.dynamics.continuity.name})")
             with timer("dynamics"):
-                model, result["dynamics"], selection = stages.learn_dynamics(
-                    cfg, demos, seed, cache, make_logger(cfg, run_dir, seed, "dynamics"), log)
+                store = dynamics_store(cfg, demos, seed, cache)  # the seed's cache, or one shared by runs
+                with file_lock(store.directory / "lock") if store is not cache else nullcontext():
+                    model, result["dynamics"], selection = stages.learn_dynamics(
+                        cfg, demos, seed, store, make_logger(cfg, run_dir, seed, "dynamics"), log)
                 if selection is not None:
                     result["dynamics_selection"] = selection
                 save_tensors(run_dir / f"seed{seed}_dynamics.pt", model.state_dict())

@@ -1,0 +1,59 @@
+"""A task's selection record (``results/selection/<task>[-<data>].json``, key ``protocol``) and the settings it
+fixes: every config field that changes results, apart from those that say what is measured."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from ccil_rl.artifacts import read_json
+
+ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_RECORDS = ROOT / "results" / "selection"
+
+# what a run measures rather than what it trains: free to differ between the selection and the held-out run
+MEASUREMENT_FIELDS = ("seeds", "budget.seeds", "budget.eval_episodes", "budget.validation_episodes",
+                      "eval.seed_offset", "robustness", "protocol")
+
+
+def record_path(cfg: DictConfig) -> Path:
+    """Where the record of ``cfg``'s task and data source lives (``protocol.records`` or results/selection)."""
+    folder = Path(cfg.protocol.records) if cfg.protocol.records else DEFAULT_RECORDS
+    source = cfg.data.source
+    return folder / (f"{cfg.task.name}.json" if source == "expert" else f"{cfg.task.name}-{source}.json")
+
+
+def load_record(cfg: DictConfig) -> dict | None:
+    """The ``protocol`` part of the task's record, or None when the task has none."""
+    document = read_json(record_path(cfg))
+    return None if document is None else document.get("protocol")
+
+
+def _flatten(value: Any, prefix: str, out: dict[str, Any]) -> None:
+    if isinstance(value, dict):
+        for key, item in value.items():
+            _flatten(item, f"{prefix}.{key}" if prefix else str(key), out)
+    else:
+        out[prefix] = value
+
+
+def result_settings(cfg: DictConfig) -> dict[str, Any]:
+    """The fields of ``cfg`` that change results, flattened to dotted paths, without the measurement fields."""
+    from ccil_rl.config import Config
+    from ccil_rl.config_fields import walk
+
+    container = OmegaConf.to_container(cfg, resolve=True)
+    flat: dict[str, Any] = {}
+    for entry in walk(Config):
+        if entry.is_group or not entry.affects_results or _measured(entry.path):
+            continue
+        value: Any = container
+        for key in entry.path.split("."):
+            value = value.get(key) if isinstance(value, dict) else None
+        _flatten(value, entry.path, flat)
+    return flat
+
+
+def _measured(path: str) -> bool:
+    return any(path == f or path.startswith(f + ".") for f in MEASUREMENT_FIELDS)

@@ -1,0 +1,100 @@
+"""Choose a task's settings on development seeds: ``python -m ccil_rl.protocol.select task=T [OVERRIDE ...]``.
+
+The axes of ``protocol.candidates`` are decided in order. Each option of an axis runs as an ordinary pipeline
+run (its own directory under ``--runs``, so a killed selection resumes) on ``protocol.development_seeds`` with
+evaluation episodes from ``protocol.development_seed_offset``, training only the axis' judge, with the winners of
+the earlier axes fixed; the option of highest mean development return wins (the first listed on a tie). The runs
+share one ``shared_cache``: the demonstrations are collected once and each seed's dynamics model is trained once
+for every labels candidate. The record goes to ``results/selection/<task>[-<data>].json`` under ``protocol``
+(other keys of an existing record, e.g. the D.3 dynamics choice, are kept); the winners' settings then go into
+the task's YAML, which a test checks against the record.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+from pathlib import Path
+from typing import Callable
+
+from hydra import compose, initialize_config_dir
+from omegaconf import DictConfig
+
+from ccil_rl.artifacts import read_json, write_json
+from ccil_rl.config import register_configs
+from ccil_rl.protocol.candidates import Axis, axes_from_config
+from ccil_rl.protocol.record import ROOT, record_path, result_settings
+from ccil_rl.run import run
+from ccil_rl.run.aggregate import environment_info
+
+
+def compose_config(overrides: list[str]) -> DictConfig:
+    """The config ``python -m ccil_rl OVERRIDES`` would run."""
+    register_configs()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        return compose("config", overrides=overrides)
+
+
+def development_overrides(cfg: DictConfig, shared_cache: Path) -> list[str]:
+    """What turns a run into a development run of the selection."""
+    seeds = ",".join(str(s) for s in cfg.protocol.development_seeds)
+    return [f"seeds=[{seeds}]", f"eval.seed_offset={cfg.protocol.development_seed_offset}",
+            f"shared_cache={shared_cache}", "robustness.enabled=false"]
+
+
+def development_return(results: dict, judge: str) -> list[float]:
+    """The judge's mean return per development seed."""
+    return [seed["return_mean"] for seed in results["methods"][judge]["per_seed"]]
+
+
+def select(overrides: list[str], runs: Path, say: Callable[[str], None] = print,
+           execute: Callable[[DictConfig, Path], dict] = run) -> dict:
+    """Decide every axis for ``overrides`` (the task and anything fixed beforehand); return the record."""
+    base = compose_config(overrides)
+    axes: list[Axis] = axes_from_config(base.protocol.candidates)
+    development = development_overrides(base, runs / "shared")
+    fixed: list[str] = []
+    decided = []
+    for axis in axes:
+        scores, settings = [], []
+        for index, option in enumerate(axis.options):
+            cfg = compose_config([*overrides, *fixed, *option, *development, f"methods=[{axis.judge}]"])
+            settings.append(result_settings(cfg))
+            same_as = settings.index(settings[-1])
+            if same_as < index:  # composes to an option already run (e.g. the task's own label type)
+                scores.append({**scores[same_as], "option": list(option), "same_as": same_as})
+                continue
+            say(f"{axis.name} {index + 1}/{len(axis.options)}: {' '.join(option) or '(as configured)'}")
+            per_seed = development_return(execute(cfg, runs / axis.name / str(index)), axis.judge)
+            scores.append({"option": list(option), "per_seed": per_seed, "mean": statistics.fmean(per_seed),
+                           "std": statistics.stdev(per_seed) if len(per_seed) > 1 else 0.0, "same_as": None})
+        best = max(range(len(scores)), key=lambda i: (scores[i]["mean"], -i))
+        fixed += list(axis.options[best])
+        decided.append({"axis": axis.name, "judge": axis.judge, "candidates": scores, "winner": best})
+        say(f"{axis.name}: {' '.join(axis.options[best]) or '(as configured)'} "
+            f"(mean development return {scores[best]['mean']:.4g})")
+    chosen = compose_config([*overrides, *fixed])
+    return {
+        "overrides": list(overrides), "chosen_overrides": fixed, "axes": decided,
+        "development_seeds": list(base.protocol.development_seeds),
+        "development_seed_offset": base.protocol.development_seed_offset,
+        "episodes": base.budget.eval_episodes, "settings": result_settings(chosen), "environment": environment_info(),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("overrides", nargs="*", help="Hydra overrides: the task and anything fixed beforehand")
+    parser.add_argument("--runs", type=Path, default=None, help="run folder (default: runs/selection/<task>)")
+    args = parser.parse_args(argv)
+    cfg = compose_config(args.overrides)
+    runs = args.runs or ROOT / "runs" / "selection" / Path(record_path(cfg)).stem
+    record = select(args.overrides, runs, say=lambda m: print(f"[select {cfg.task.name}] {m}", file=sys.stderr))
+    path = record_path(cfg)
+    write_json(path, {**(read_json(path) or {}), "protocol": record})
+    print(f"wrote {path}; set in conf/task/{cfg.task.name}.yaml: {' '.join(record['chosen_overrides']) or 'nothing'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

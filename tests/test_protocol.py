@@ -1,0 +1,167 @@
+"""The selection protocol (docs/protocol.md): held-out runs use the recorded settings or stop; selection decides
+each axis on development seeds and records every candidate."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from ccil_rl.artifacts import write_json
+from ccil_rl.errors import ConfigError
+from ccil_rl.protocol import check_protocol, record_path, result_settings
+from ccil_rl.protocol.record import DEFAULT_RECORDS
+from ccil_rl.protocol.select import compose_config, select
+
+from conftest import REPO_ROOT
+
+HELD_OUT = ["task=pendulum_cont", "budget=paper", "seeds=[100]"]
+
+
+def write_record(folder: Path, *overrides: str) -> Path:
+    """A record whose settings are those of ``overrides`` (as a selection that chose them would write)."""
+    cfg = compose_config([*overrides, f"protocol.records={folder}"])
+    path = record_path(cfg)
+    write_json(path, {"protocol": {"settings": result_settings(cfg), "chosen_overrides": []}})
+    return path
+
+
+def test_a_held_out_run_without_a_record_stops_and_says_how_to_choose(tmp_path):
+    cfg = compose_config([*HELD_OUT, f"protocol.records={tmp_path}"])
+    with pytest.raises(ConfigError, match=r"^protocol: no selection record for pendulum_cont .*"
+                                          r"python -m ccil_rl.protocol.select task=pendulum_cont.*allow_override"):
+        check_protocol(cfg)
+
+
+def test_a_held_out_run_that_differs_from_the_record_names_the_field_and_the_override(tmp_path):
+    write_record(tmp_path, *HELD_OUT)
+    cfg = compose_config([*HELD_OUT, f"protocol.records={tmp_path}", "policy.lr=0.5"])
+    with pytest.raises(ConfigError, match=r"^policy\.lr: 0\.5 here but 0\.001 in the recorded choice .*"
+                                          r"protocol\.allow_override=true") as err:
+        check_protocol(cfg)
+    assert "\n" not in str(err.value)
+
+
+def test_the_recorded_settings_run_and_are_marked_with_their_record(tmp_path):
+    path = write_record(tmp_path, *HELD_OUT)
+    mark = check_protocol(compose_config([*HELD_OUT, f"protocol.records={tmp_path}"]))
+    assert mark == {"record": str(path), "overridden": None}
+
+
+def test_an_allowed_override_runs_and_lists_the_differing_fields(tmp_path):
+    write_record(tmp_path, *HELD_OUT)
+    cfg = compose_config([*HELD_OUT, f"protocol.records={tmp_path}", "policy.lr=0.5", "noisebc.sigma=0.2",
+                          "protocol.allow_override=true"])
+    assert check_protocol(cfg)["overridden"] == ["noisebc.sigma", "policy.lr"]
+
+
+def test_what_a_run_measures_may_differ_from_the_selection(tmp_path):
+    write_record(tmp_path, *HELD_OUT)
+    cfg = compose_config([*HELD_OUT, f"protocol.records={tmp_path}", "seeds=[100,101]", "budget.eval_episodes=7",
+                          "robustness.enabled=true", "eval.seed_offset=20000", "progress=false", "threads=1"])
+    assert check_protocol(cfg)["overridden"] is None
+
+
+@pytest.mark.parametrize("overrides", [
+    ["task=pendulum_cont", "budget=paper", "seeds=[0,1]"],  # development seeds
+    ["task=pendulum_cont", "budget=default", "seeds=[100]"],  # not the published budget
+    ["task=pendulum_cont", "budget=smoke"],
+    ["task=gym", "task.env_id=Pendulum-v1", "budget=paper", "seeds=[100]"],  # a user's own env
+])
+def test_development_runs_are_never_stopped(tmp_path, overrides):
+    assert check_protocol(compose_config([*overrides, f"protocol.records={tmp_path}", "policy.lr=0.5"])) is None
+
+
+def test_the_cli_refuses_a_held_out_run_before_anything_trains(tmp_path):
+    run_dir = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "ccil_rl", *HELD_OUT, f"protocol.records={tmp_path}",
+                           f"hydra.run.dir={run_dir}"], cwd=REPO_ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().startswith("error: protocol: no selection record for pendulum_cont")
+    assert not (run_dir / "seeds").exists() and not (run_dir / "cache").exists()
+
+
+def _canned(returns: dict[tuple[str, float], list[float]], seen: list):
+    """A stand-in for the pipeline that returns ``returns[(judge, noisebc.sigma)]`` and records the configs."""
+    def execute(cfg, run_dir):
+        seen.append(cfg)
+        (judge,) = cfg.methods
+        per_seed = returns.get((judge, cfg.noisebc.sigma), [0.0] * len(cfg.seeds))
+        return {"methods": {judge: {"per_seed": [{"return_mean": r} for r in per_seed]}}}
+    return execute
+
+
+def test_selection_keeps_the_best_development_return_and_fixes_it_for_later_axes(tmp_path):
+    axes = ("protocol.candidates=[{name:noise,judge:noisebc,options:[['noisebc.sigma=0.1'],['noisebc.sigma=0.2']]},"
+            "{name:policy,judge:bc,options:[['policy=release'],['policy=mlp64']]}]")
+    seen: list = []
+    returns = {("noisebc", 0.1): [1.0, 2.0, 3.0], ("noisebc", 0.2): [4.0, 2.0, 3.0], ("bc", 0.2): [5.0, 5.0, 5.0]}
+    record = select(["task=pendulum_cont", "budget=smoke", axes], tmp_path, say=lambda m: None,
+                    execute=_canned(returns, seen))
+    noise, policy = record["axes"]
+    assert [c["mean"] for c in noise["candidates"]] == [2.0, 3.0] and noise["winner"] == 1
+    assert policy["winner"] == 0  # a tie keeps the first listed
+    assert record["chosen_overrides"] == ["noisebc.sigma=0.2", "policy=release"]
+    assert record["settings"]["noisebc.sigma"] == 0.2
+    # every run is a development run of the judge alone, later axes with the earlier winners
+    assert all(list(c.seeds) == [0, 1, 2, 3, 4] and c.eval.seed_offset == 50000 for c in seen)
+    assert [list(c.methods) for c in seen] == [["noisebc"]] * 2 + [["bc"]] * 2
+    assert [c.noisebc.sigma for c in seen[2:]] == [0.2, 0.2]
+    assert len({c.shared_cache for c in seen}) == 1
+
+
+def test_a_candidate_that_composes_to_an_earlier_one_is_not_run_again(tmp_path):
+    axes = "protocol.candidates=[{name:labels,judge:ccil,options:[[],['labels=backtrack'],['labels=disturbed_action']]}]"
+    seen: list = []
+    record = select(["task=pendulum_cont", "budget=smoke", axes], tmp_path, say=lambda m: None,
+                    execute=_canned({}, seen))
+    (labels,) = record["axes"]
+    assert len(seen) == 2  # pendulum_cont's own labels are one of the two modes
+    assert len(labels["candidates"]) == 3 and sum(c.get("same_as") is not None for c in labels["candidates"]) == 1
+
+
+def test_a_real_selection_writes_a_record_that_the_held_out_guard_accepts(tmp_path):
+    axes = "protocol.candidates=[{name:noise,judge:noisebc,options:[['noisebc.sigma=0.01'],['noisebc.sigma=0.1']]}]"
+    records = tmp_path / "records"
+    proc = subprocess.run(
+        [sys.executable, "-m", "ccil_rl.protocol.select", "task=pendulum_cont", "budget=smoke", axes,
+         "protocol.development_seeds=[0,1]", "budget.eval_episodes=2", "budget.max_policy_steps=5",
+         "progress=false", "logger.backend=none", "threads=1", f"protocol.records={records}",
+         "--runs", str(tmp_path / "runs")], cwd=REPO_ROOT, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    record = json.loads((records / "pendulum_cont.json").read_text())["protocol"]
+    (noise,) = record["axes"]
+    assert [len(c["per_seed"]) for c in noise["candidates"]] == [2, 2]
+    assert noise["winner"] == max(range(2), key=lambda i: (noise["candidates"][i]["mean"], -i))
+    chosen = noise["candidates"][noise["winner"]]["option"]
+    held_out = compose_config(["task=pendulum_cont", "budget=smoke", "budget.eval_episodes=2",
+                               "budget.max_policy_steps=5", *chosen, f"protocol.records={records}"])
+    assert result_settings(held_out) == record["settings"]
+
+
+@pytest.mark.parametrize("path", sorted(DEFAULT_RECORDS.glob("*.json")), ids=lambda p: p.stem)
+def test_each_task_config_holds_the_settings_its_record_chose(path):
+    record = json.loads(path.read_text()).get("protocol")
+    if record is None:
+        pytest.skip(f"{path.name} holds no protocol selection (a dynamics choice only)")
+    cfg = compose_config(record["overrides"])
+    assert result_settings(cfg) == record["settings"], \
+        f"conf/task/{cfg.task.name}.yaml does not hold the winners {record['chosen_overrides']} of {path.name}"
+
+
+def test_runs_sharing_a_cache_train_each_dynamics_model_once_and_get_the_same_figures(tmp_path):
+    """Two label settings over one shared cache: one dynamics model per seed between them, and each run's figures
+    equal to the same run with its own cache."""
+    from ccil_rl.run import run
+
+    tiny = ["task=pendulum_cont", "budget=smoke", "seeds=[0]", "methods=[ccil]", "budget.eval_episodes=2",
+            "budget.max_policy_steps=5", "progress=false", "logger.backend=none", "threads=1"]
+    shared = f"shared_cache={tmp_path / 'shared'}"
+    alone = run(compose_config([*tiny, "labels.max_distance=0.5"]), tmp_path / "alone")
+    first = run(compose_config([*tiny, shared]), tmp_path / "first")
+    second = run(compose_config([*tiny, shared, "labels.max_distance=0.5"]), tmp_path / "second")
+    assert len(list((tmp_path / "shared").glob("dynamics-*/seed0"))) == 1
+    assert second["dynamics"] == first["dynamics"] == alone["dynamics"]
+    assert second["methods"] == alone["methods"] and second["labels"] == alone["labels"]
