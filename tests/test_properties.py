@@ -85,7 +85,8 @@ def test_a_broken_episode_boundary_is_reported(demos, data):
     ends = torch.nonzero(demos["next", "done"].reshape(-1)).reshape(-1).tolist()
     end = data.draw(st.sampled_from(ends))
     demos["next", "done"][end] = False
-    with pytest.raises(DataError, match=rf"transition \(?{end}\)? .*without next\.done set"):
+    # one episode left without its only boundary is reported as a file without episode boundaries
+    with pytest.raises(DataError, match=rf"transition \(?{end}\)? .*without next\.done set|: no episode boundaries \("):
         validate_demonstrations(demos)
 
 
