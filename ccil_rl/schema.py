@@ -266,6 +266,13 @@ class _Results(TypedDict):
     timings_s: dict[str, float]  # stage -> seconds; the stages vary with the run
 
 
+class ProtocolMark(TypedDict):
+    """What a held-out run's settings came from: its selection record, and the fields an allowed override changed."""
+
+    record: str
+    overridden: list[str] | None
+
+
 class Results(_Results, total=False):
     """A ``results.json``: one task's configuration over its seeds."""
 
@@ -273,3 +280,4 @@ class Results(_Results, total=False):
     robustness: Robustness | None  # None when not measured; absent in older files
     timings_note: str  # a note on how timings_s was gathered, where it was merged by hand
     stage_parts_s: dict[str, dict[str, float]]  # stage -> part -> seconds summed over seeds (e.g. robustness)
+    protocol: ProtocolMark  # held-out runs only (docs/protocol.md)

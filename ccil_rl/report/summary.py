@@ -57,6 +57,12 @@ def _seeds_cell(row: _Row) -> str:
     return f"{len(row.result['seeds'])} × {episodes}"
 
 
+def _budget_cell(row: _Row) -> str:
+    """The budget, marked where a held-out run overrode its selection record (docs/protocol.md)."""
+    overridden = (row.result.get("protocol") or {}).get("overridden")
+    return row.result["budget"] + (f" (overridden: {', '.join(overridden)})" if overridden else "")
+
+
 def _normalised_cell(row: _Row) -> str:
     scores = list(normalised_scores(row.result, row.reference).values())
     cell = " / ".join("–" if s is None else f"{s:.2f}" for s in scores)
@@ -86,7 +92,7 @@ def main_columns(results: dict[str, Results]) -> list[Column[_Row]]:
     return [
         Column("task", lambda row: row.result["task"]),
         Column("data", lambda row: data_label(row.result)),
-        Column("budget", lambda row: row.result["budget"]),
+        Column("budget", _budget_cell),
         Column("seeds × episodes", _seeds_cell),
         Column(NAMES["expert"], _expert_cell),
         *(Column(NAMES[m], partial(_method_cell, m)) for m in METHODS),
