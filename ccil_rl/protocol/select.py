@@ -12,6 +12,7 @@ the task's YAML, which a test checks against the record.
 from __future__ import annotations
 
 import argparse
+import logging
 import statistics
 import sys
 from pathlib import Path
@@ -87,6 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("overrides", nargs="*", help="Hydra overrides: the task and anything fixed beforehand")
     parser.add_argument("--runs", type=Path, default=None, help="run folder (default: runs/selection/<task>)")
     args = parser.parse_args(argv)
+    logging.getLogger("torchrl").setLevel(logging.WARNING)
     cfg = compose_config(args.overrides)
     runs = args.runs or ROOT / "runs" / "selection" / Path(record_path(cfg)).stem
     record = select(args.overrides, runs, say=lambda m: print(f"[select {cfg.task.name}] {m}", file=sys.stderr))
