@@ -107,8 +107,9 @@ for name, buffer in buffers.items():
 
 # %% [markdown]
 # ## 5. Look at the result
-# One seed is an anecdote: for claims, run `python -m ccil_rl budget=paper` (10 seeds) and read
-# `results.json`'s `comparisons`.
+# One seed is an anecdote: for claims, choose the settings on development seeds
+# (`python -m ccil_rl.protocol.select budget=paper`), then run `python -m ccil_rl budget=paper` (10 held-out
+# seeds) and read `results.json`'s `comparisons` (docs/protocol.md).
 
 # %%
 expert = evaluate_policy(task.make_env, task.make_expert(), episodes=EPISODES, max_steps=task.horizon, seed=1234)

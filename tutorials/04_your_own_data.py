@@ -230,8 +230,9 @@ plt.show()
 
 # %% [markdown]
 # Drawer-close is among the easier MetaWorld tasks, and one training seed with a handful of demonstrations is an
-# anecdote; for a comparison, run `python -m ccil_rl task=metaworld_drawer_close budget=paper` (the
-# benchmark notebook shows how to sweep seeds). Your own task plugs in the same way: a `TaskSpec` with a
+# anecdote; for a comparison, choose its settings on development seeds
+# (`python -m ccil_rl.protocol.select task=metaworld_drawer_close budget=paper`), then run
+# `python -m ccil_rl task=metaworld_drawer_close budget=paper` (the benchmark notebook shows how to sweep seeds). Your own task plugs in the same way: a `TaskSpec` with a
 # `make_env(num_envs, seed)` returning a batched TorchRL env and an expert module is all the code above uses;
 # for the command line, add it to the `TASKS` of a domain module listed in `ccil_rl/tasks.py` and give it a
 # `conf/task/<name>.yaml`.
