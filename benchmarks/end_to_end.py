@@ -1,6 +1,7 @@
 """Wall time of one seed of ``budget=paper`` per pipeline stage, before and after a change, from two results.json.
 
-Both runs are one seed of the same config (``task=pendulum_cont budget=paper 'seeds=[100]' threads=1``), started
+Both runs are one development seed of the same config (``task=pendulum_cont budget=paper 'seeds=[0]' threads=1``;
+a held-out seed would need the task's selection record, docs/protocol.md), started
 at the same time on the same machine, one from the code before the change and one from the code after it; the
 timings are the ones the pipeline writes into ``results.json``. ``ratio`` is after ÷ before (lower is better), and
 the results must be identical apart from timings.
