@@ -27,7 +27,7 @@ def axes_from_config(candidates: Any) -> list[Axis]:
               node.get("name"))
         check(node.get("judge") in METHOD_NAMES, f"{where}.judge", f"one of {METHOD_NAMES}", node.get("judge"))
         options = node.get("options") or []
-        check(len(options) > 0 and all(isinstance(o, (list, tuple)) or hasattr(o, "__iter__") for o in options),
+        check(len(options) > 0 and all(hasattr(o, "__iter__") and not isinstance(o, str) for o in options),
               f"{where}.options", "a non-empty list of override lists", options)
         axes.append(Axis(node["name"], node["judge"], tuple(tuple(str(x) for x in option) for option in options)))
     names = [a.name for a in axes]

@@ -43,15 +43,12 @@ def result_settings(cfg: DictConfig) -> dict[str, Any]:
     from ccil_rl.config import Config
     from ccil_rl.config_fields import walk
 
-    container = OmegaConf.to_container(cfg, resolve=True)
     flat: dict[str, Any] = {}
     for entry in walk(Config):
         if entry.is_group or not entry.affects_results or _measured(entry.path):
             continue
-        value: Any = container
-        for key in entry.path.split("."):
-            value = value.get(key) if isinstance(value, dict) else None
-        _flatten(value, entry.path, flat)
+        value = OmegaConf.select(cfg, entry.path)
+        _flatten(OmegaConf.to_container(value, resolve=True) if OmegaConf.is_config(value) else value, entry.path, flat)
     return flat
 
 
