@@ -13,8 +13,10 @@ defaults for its YAML, and :func:`validate_config` checks it with the option's o
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Optional
+from pathlib import Path
+from typing import Any, Optional, Sequence
 
+from hydra import compose, initialize_config_dir
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
@@ -30,6 +32,7 @@ from ccil_rl.transforms import NOISE_MODES
 
 ACTIVATIONS = ("relu", "tanh", "elu")
 EPOCHS_OVER = ("training_set", "expert_data")
+CONF_DIR = Path(__file__).resolve().parents[1] / "conf"  # the Hydra configs of python -m ccil_rl
 DATA_SOURCES = ("expert", "npz", "d4rl_paper", "release_pickle", "minari", "d4rl")
 LOGGER_BACKENDS = ("csv", "tensorboard", "wandb", "none")
 
@@ -274,6 +277,13 @@ def register_configs() -> None:
     store.store(name="ccil_schema", node=Config)
     for name, option in CONTINUITY.items():
         store.store(group="continuity_defaults", name=name, node=continuity_node(option()))
+
+
+def compose_config(overrides: Sequence[str]) -> DictConfig:
+    """The config ``python -m ccil_rl OVERRIDES`` would run (``conf/`` of the repository, this schema)."""
+    register_configs()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose("config", overrides=list(overrides))
 
 
 def config_from_record(config: Any) -> DictConfig:

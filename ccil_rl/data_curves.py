@@ -21,13 +21,12 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
-from hydra import compose, initialize_config_dir
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf
 
 from ccil_rl.artifacts import read_json, write_json
-from ccil_rl.config import register_configs, validate_config
+from ccil_rl.config import compose_config, validate_config
 from ccil_rl.curve_schema import Curve, CurvePoint
 from ccil_rl.data.demos import num_episodes
 from ccil_rl.errors import CCILError, ConfigError, check
@@ -70,9 +69,7 @@ def parse_arguments(argv: Sequence[str]) -> tuple[list[int], str | None, str | N
 
 def compose_points(overrides: list[str], counts: list[int]) -> dict[int, DictConfig]:
     """The validated config of every count: the overrides with ``task.demos=<n>``."""
-    register_configs()
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        configs = {n: compose("config", overrides=[*overrides, f"task.demos={n}"]) for n in counts}
+    configs = {n: compose_config([*overrides, f"task.demos={n}"]) for n in counts}
     for cfg in configs.values():
         validate_config(cfg)
     return configs

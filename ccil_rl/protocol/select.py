@@ -18,22 +18,14 @@ import sys
 from pathlib import Path
 from typing import Callable
 
-from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig
 
 from ccil_rl.artifacts import read_json, write_json
-from ccil_rl.config import register_configs
+from ccil_rl.config import compose_config
 from ccil_rl.protocol.candidates import Axis, axes_from_config
 from ccil_rl.protocol.record import ROOT, record_path, result_settings
 from ccil_rl.run import run
 from ccil_rl.run.aggregate import environment_info
-
-
-def compose_config(overrides: list[str]) -> DictConfig:
-    """The config ``python -m ccil_rl OVERRIDES`` would run."""
-    register_configs()
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        return compose("config", overrides=overrides)
 
 
 def development_overrides(cfg: DictConfig, shared_cache: Path) -> list[str]:
