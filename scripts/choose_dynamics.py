@@ -14,11 +14,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from ccil_rl.artifacts import write_json
-from ccil_rl.config import register_configs
+from ccil_rl.config import compose_config
 from ccil_rl.data.demos import split_episodes
 from ccil_rl.run.stages import cached_demonstrations, train_dynamics
 from ccil_rl.run.aggregate import environment_info
@@ -37,10 +36,8 @@ def main() -> None:
     parser.add_argument("--cache", type=Path, default=ROOT / "runs" / "choose_dynamics", help="demonstration cache")
     parser.add_argument("--out", type=Path, default=None, help="default: results/selection/<task>.json")
     args = parser.parse_args()
-    register_configs()
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose("config", overrides=[f"task={args.task}", "dynamics=bound_selection", "progress=false",
-                                           f"dynamics.selection.max_steps={args.max_steps}", *args.overrides])
+    cfg = compose_config([f"task={args.task}", "dynamics=bound_selection", "progress=false",
+                          f"dynamics.selection.max_steps={args.max_steps}", *args.overrides])
     task = get_task(cfg.task.name)
     args.cache.mkdir(parents=True, exist_ok=True)
     demos = cached_demonstrations(cfg, task, args.cache)

@@ -23,10 +23,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
-from hydra import compose, initialize_config_dir  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
-from ccil_rl.config import register_configs  # noqa: E402
+from ccil_rl.config import compose_config  # noqa: E402
 from ccil_rl.data.demos import split_episodes  # noqa: E402
 from ccil_rl.labels.neighbours import nearest_rows  # noqa: E402
 from ccil_rl.run.stages import generate_labels, prepare_demonstrations, train_dynamics, train_policy  # noqa: E402
@@ -53,12 +52,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def main(args: argparse.Namespace) -> None:
     """Train on the development seed, measure, write ``<task>.json`` and ``.png`` and print the medians."""
 
-    register_configs()
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        overrides = [f"task={args.task}", "budget=default", "progress=false"]
-        if args.demos is not None:
-            overrides.append(f"budget.demos={args.demos}")
-        cfg = compose("config", overrides=overrides)
+    overrides = [f"task={args.task}", "budget=default", "progress=false"]
+    if args.demos is not None:
+        overrides.append(f"budget.demos={args.demos}")
+    cfg = compose_config(overrides)
     task = get_task(cfg.task.name)
     torch.manual_seed(args.seed)
     demos = prepare_demonstrations(cfg, task)
