@@ -45,6 +45,8 @@ class MethodResult(_MethodResult, total=False):
     """One method over the seeds; ``Results.methods`` maps its registry name (``ccil_rl.methods``) to it."""
 
     success_rate_at_end: float
+    return_median: float  # over every episode of every seed (ccil_rl.bounded_scores); older files lack it
+    diverged_fraction: float | None  # share of those episodes that diverged; None: the task declares no divergence
 
 
 class _ExpertResult(TypedDict):

@@ -37,6 +37,8 @@ class TaskSpec:
             velocities in the env's ``state`` entry, or ``"qvel"`` for gymnasium MuJoCo envs.
         observation_low, observation_high: the observation box where the env declares one (generic gymnasium
             tasks; ±inf where unbounded), checked against the demonstrations; None: not declared.
+        divergence_reward: the mean reward per step below which an episode counts as diverged
+            (:mod:`ccil_rl.bounded_scores`); None: the task declares no divergence.
     """
 
     name: str
@@ -59,3 +61,8 @@ class TaskSpec:
     make_blocked_env: Callable[[int, int, int], EnvBase] | None = None
     observation_low: torch.Tensor | None = None
     observation_high: torch.Tensor | None = None
+    divergence_reward: float | None = None
+
+    def episode_steps(self, cap: int | None = None) -> int:
+        """Steps per demonstration and evaluation episode: the horizon, capped by ``cap`` where one is given."""
+        return min(self.horizon, cap) if cap else self.horizon

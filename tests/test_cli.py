@@ -73,6 +73,7 @@ def check_results(results: dict, task: str, seeds: list[int], episodes: int, met
             assert isinstance(r["seed"], int) and _is_number(r["return_mean"]) and _is_rate(r["success_rate"])
             assert isinstance(r["episodes"], int) and r["episodes"] == episodes
         assert m["return_mean"] == pytest.approx(sum(r["return_mean"] for r in rows) / len(rows))
+        assert _is_number(m["return_median"]) and m["diverged_fraction"] is None, name  # no divergence declared
     labels = results["labels"]
     assert isinstance(labels["generated"], int) and isinstance(labels["accepted"], int)
     if "ccil" in methods:

@@ -6,7 +6,8 @@ hover, 10 cm for circle and fly-through); the fly-through drone must also cross 
 opening. Success reads the env's clean ``state`` and ``target``, so observation noise never changes it.
 
 Demonstrations are executed with the release's 0.1 RPM Gaussian noise on the applied RPMs and labelled with
-the expert's clean command (the expert's ``applied_action``, see :mod:`ccil_rl.experts.drone`).
+the expert's clean command (the expert's ``applied_action``, see :mod:`ccil_rl.experts.drone`). An episode whose
+mean squared tracking error exceeds 10 m² counts as diverged (:mod:`ccil_rl.bounded_scores`).
 """
 from __future__ import annotations
 
@@ -21,6 +22,10 @@ from ccil_rl.envs.blocks import replayed_blocks
 from ccil_rl.experts.drone import RELEASE_ACTUATION_NOISE_RPM, make_drone_expert
 from ccil_rl.task_spec import TaskSpec
 
+# an episode diverged when its mean squared tracking error exceeds 10 m² (the reward is −‖target − position‖² per
+# step): a root-mean-square distance above 3.2 m, farther than any target of the three courses (within 1.9 m of the
+# start) ever is, so the drone has flown off, not merely failed to follow
+DIVERGENCE_REWARD = -10.0
 GATE_OPENING_HALF_WIDTH = 0.275
 GATE_OPENING_TOP = 0.525
 
@@ -73,6 +78,7 @@ def _drone_task(name: str, course: str, tolerance: float, num_demos: int, descri
         success_fn=partial(tracking_success, tolerance=tolerance, gate=drone.COURSES[course].gate),
         true_dynamics=drone.drone_step,
         kick_velocity=(10, 11, 12),  # linear velocity
+        divergence_reward=DIVERGENCE_REWARD,
         description=description,
     )
 

@@ -10,6 +10,7 @@ import torchrl
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 
+from ccil_rl.bounded_scores import bounded_scores
 from ccil_rl.data.demos import episode_returns
 from ccil_rl.methods import comparisons
 from ccil_rl.schema import Results
@@ -76,11 +77,15 @@ def aggregate(cfg: DictConfig, task: TaskSpec, seeds: list[int], per_seed: list[
         rows = [r["methods"][method] for r in per_seed]
         means = [row["return_mean"] for row in rows]
         success = [row["success_rate"] for row in rows]
+        bounded = bounded_scores(rows, divergence_reward=task.divergence_reward,
+                                 steps=task.episode_steps(cfg.budget.get("max_episode_steps")))
         methods[method] = {
             "return_mean": float(sum(means) / len(means)),
             "return_std": summarize(means)["std"],
             "success_rate": None if success[0] is None else float(sum(success) / len(success)),
             **_rate_at_end(rows),
+            "return_median": bounded["return_median"],
+            "diverged_fraction": bounded["diverged_fraction"],
             "return_summary": summarize(means),
             "per_seed": [
                 {"seed": r["seed"], "return_mean": row["return_mean"], "success_rate": row["success_rate"],

@@ -47,8 +47,7 @@ from ccil_rl.training import STEPS_PER_ITERATION, make_offline_trainer
 # ---------------------------------------------------------------------------------------------- demos
 def episode_steps(cfg: DictConfig, task: TaskSpec) -> int:
     """Steps per demonstration and evaluation episode: the task's horizon, capped by the budget."""
-    cap = cfg.budget.get("max_episode_steps")  # absent from results written before the field existed
-    return min(task.horizon, cap) if cap else task.horizon
+    return task.episode_steps(cfg.budget.get("max_episode_steps"))  # .get: absent from older results
 
 
 def demonstration_count(cfg: DictConfig, task: TaskSpec) -> int | None:
