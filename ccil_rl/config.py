@@ -80,6 +80,10 @@ class DataConfig:
     evaluate_expert: bool = setting(True, "evaluate the task's expert beside the methods; false where it is not the "
                                     "demonstrator (e.g. d4rl_paper)")
     seed: int = setting(0, "env seed of the expert's demonstration rollouts")
+    chunk_episodes: int = setting(250, "expert episodes rolled out at once when collecting: memory holds the "
+                                  "demonstrations and one chunk's rollout; chunk k is seeded data.seed + k·chunk_episodes "
+                                  "(ccil_rl.data.demos.collect_in_chunks)", at_least(1, "a positive number of episodes"),
+                                  earlier=250)
     validation_fraction: float = setting(0.1, "share of the episodes held out to measure the dynamics model's "
                                          "error", interval(0, 1, open_high=True))
 

@@ -9,6 +9,7 @@ import torch
 
 from ccil_rl.data.demos import (
     collect_demonstrations,
+    collect_in_chunks,
     from_trajectories,
     load_demonstrations,
     num_episodes,
@@ -84,6 +85,36 @@ def test_collection_more_episodes_than_envs_and_only_successful():
         collect_demonstrations(env, TASK.make_expert(), 2, 20, success_fn=TASK.success_fn, only_successful=True, max_attempts=2)
     with pytest.raises(ValueError):
         collect_demonstrations(env, TASK.make_expert(), 2, 20, only_successful=True)
+
+
+def test_one_chunk_is_exactly_the_one_shot_collection():
+    one_shot = collect_demonstrations(TASK.make_env(3, 5), TASK.make_expert(), 3, 40)
+    chunked = collect_in_chunks(TASK.make_env, TASK.make_expert(), 3, 40, seed=5, chunk_episodes=3)
+    assert (chunked == one_shot).all()
+
+
+def test_chunks_of_a_gymnasium_env_give_every_row_the_seed_it_has_in_one_env():
+    """MuJoCo rows are seeded seed + i: five episodes in chunks of two start where the five of one env do (and
+    then agree up to the rounding of the expert's matrix product at another batch size), ids running on."""
+    hopper = get_task("hopper")
+    one_shot = collect_demonstrations(hopper.make_env(5, 11), hopper.make_expert(), 5, 30)
+    chunked = collect_in_chunks(hopper.make_env, hopper.make_expert(), 5, 30, seed=11, chunk_episodes=2)
+    assert chunked.shape == one_shot.shape
+    assert torch.equal(chunked["observation"][::30], one_shot["observation"][::30])
+    torch.testing.assert_close(chunked["next", "observation"], one_shot["next", "observation"], atol=1e-3, rtol=0)
+    assert torch.equal(chunked["episode"], torch.arange(5).repeat_interleave(30))
+
+
+def test_chunks_of_a_torch_simulator_are_seeded_apart_and_keep_the_layout():
+    chunked = collect_in_chunks(TASK.make_env, TASK.make_expert(), 5, 20, seed=0, chunk_episodes=2)
+    assert torch.equal(chunked["episode"], torch.arange(5).repeat_interleave(20))
+    starts = chunked["observation"][::20]
+    assert torch.equal(starts[:2], TASK.make_env(2, 0).reset()["observation"])
+    assert torch.equal(starts[2:4], TASK.make_env(2, 2).reset()["observation"])  # chunk 1: seed + 2
+    assert len({tuple(s.tolist()) for s in starts}) == 5
+    validate_demonstrations(chunked, **BOUNDS)
+    with pytest.raises(ValueError, match="chunk_episodes"):
+        collect_in_chunks(TASK.make_env, TASK.make_expert(), 5, 20, seed=0, chunk_episodes=0)
 
 
 # ------------------------------------------------------------------------------------------ validation

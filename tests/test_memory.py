@@ -9,17 +9,28 @@ from ccil_rl.tasks import get_task
 
 
 def test_a_count_that_does_not_fit_names_the_field_and_how_much_it_needs():
+    one_shot = memory.collection_bytes(5000, 4800, 458.0, 199.0, chunk_episodes=5000)
     with pytest.raises(DataError) as err:
-        memory.check_demonstrations_fit(5000, 4800, 458.0, available=8 * 2**30)
+        memory.check_demonstrations_fit(5000, 4800, one_shot, available=8 * 2**30)
     message = str(err.value)
     assert "\n" not in message and message.startswith("task.demos: 5000 demonstrations of 4800 steps")
     assert "26.6 GiB" in message and "8.0 GiB is available" in message
 
 
-def test_a_count_that_fits_passes_and_returns_its_estimate():
-    need = memory.check_demonstrations_fit(10, 100, 400.0, available=2**30)
-    assert need == int(10 * 100 * 400.0 * memory.COLLECTION_OVERHEAD)
-    assert memory.check_demonstrations_fit(10**6, 10**4, 400.0, available=None) > 2**40  # unknown: not checked
+def test_collecting_in_chunks_needs_the_set_and_one_chunk_not_the_whole_rollout():
+    """The Table 3 drone count (5000 episodes of 4800 steps): 26.6 GiB in one rollout, 5.8 GiB in chunks of 250."""
+    chunked = memory.collection_bytes(5000, 4800, 458.0, 199.0, chunk_episodes=250)
+    assert chunked == int(250 * 4800 * 458.0 * memory.COLLECTION_OVERHEAD + 5000 * 4800 * 199.0)
+    assert f"{chunked / 2**30:.1f}" == "5.8"
+    assert memory.check_demonstrations_fit(5000, 4800, chunked, available=8 * 2**30) == chunked
+    # a count within one chunk is the one-shot collection, with no second copy of the set
+    assert memory.collection_bytes(10, 100, 400.0, 150.0, 250) == int(10 * 100 * 400.0 * memory.COLLECTION_OVERHEAD)
+    assert memory.check_demonstrations_fit(10**6, 10**4, 2**50, available=None) == 2**50  # unknown: not checked
+
+
+def test_a_stored_transition_counts_the_ted_row_of_the_drone():
+    env = get_task("drone_hover").make_env(1, 0)
+    assert memory.transition_bytes(env) == 21 * 4 * 2 + 4 * 4 + 4 + 3 + 8  # observations, action, reward, flags, id
 
 
 def test_rollout_bytes_per_step_counts_what_the_env_writes():
@@ -33,7 +44,7 @@ def test_the_pipeline_stops_before_collecting_a_count_that_does_not_fit(monkeypa
     from test_cli import compose_cfg
 
     monkeypatch.setattr(memory, "available_memory", lambda: 2**30)
-    monkeypatch.setattr(stages, "collect_demonstrations", lambda *a, **k: pytest.fail("collected anyway"))
+    monkeypatch.setattr(stages, "collect_in_chunks", lambda *a, **k: pytest.fail("collected anyway"))
     cfg = compose_cfg("task=drone_hover", "task.demos=5000", "progress=false")
     with pytest.raises(DataError, match=r"^task.demos: 5000 demonstrations"):
         stages.prepare_demonstrations(cfg, get_task("drone_hover"))

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import sys
 import zipfile
 from pathlib import Path
 from typing import Callable
@@ -21,7 +22,7 @@ from torchrl.envs import EnvBase
 from ccil_rl.artifacts import atomic_path
 from ccil_rl.errors import DataError
 
-_NEXT_KEYS = ("observation", "reward", "done", "terminated", "truncated")
+NEXT_KEYS = ("observation", "reward", "done", "terminated", "truncated")
 
 
 @torch.no_grad()
@@ -56,6 +57,48 @@ def collect_demonstrations(
     raise DataError(
         f"demonstrations: collected {len(episodes)} successful episodes of the {num_episodes} asked for"
     )
+
+
+def collect_in_chunks(
+    make_env: Callable[[int, int], EnvBase],
+    policy: TensorDictModuleBase,
+    num_episodes: int,
+    max_steps: int,
+    *,
+    seed: int,
+    chunk_episodes: int,
+    progress: bool = False,
+    **kwargs,
+) -> TensorDict:
+    """:func:`collect_demonstrations` of ``num_episodes`` episodes, ``chunk_episodes`` at a time, so that memory
+    holds the demonstrations and one chunk's rollout rather than the rollout of all of them.
+
+    Chunk ``k`` is rolled out in ``make_env(n_k, seed + k · chunk_episodes)``: one chunk is exactly the one-shot
+    collection, and where an env seeds its row ``i`` with ``seed + i`` (gymnasium vector envs) every row gets the
+    seed it would get in one env. ``kwargs`` go to :func:`collect_demonstrations`; episode ids run on across chunks.
+    The chunks are copied into one preallocated set of ``num_episodes × max_steps`` rows, trimmed at the end.
+    """
+    if chunk_episodes < 1:
+        raise ValueError(f"chunk_episodes must be >= 1, got {chunk_episodes}")
+    starts = range(0, num_episodes, chunk_episodes)
+    out, filled = None, 0
+    for k, start in enumerate(starts):
+        count = min(chunk_episodes, num_episodes - start)
+        env = make_env(count, seed + start)
+        chunk = collect_demonstrations(env, policy, count, max_steps, **kwargs)
+        env.close()
+        if len(starts) == 1:
+            return chunk
+        chunk["episode"] += start
+        if out is None:
+            out = chunk[:1].expand(num_episodes * max_steps).clone()
+        out[filled:filled + chunk.shape[0]] = chunk
+        filled += chunk.shape[0]
+        del chunk
+        if progress:
+            print(f"[demonstrations] {start + count}/{num_episodes} episodes ({filled / 1e6:.1f} M transitions)",
+                  file=sys.stderr, flush=True)
+    return out[:filled]
 
 
 def _first_episode(row: TensorDictBase) -> TensorDict:
@@ -298,7 +341,7 @@ def save_demonstrations(td: TensorDictBase, path: str | os.PathLike) -> Path:
         "action": td["action"].numpy(),
         "episode": td["episode"].numpy(),
     }
-    for key in _NEXT_KEYS:
+    for key in NEXT_KEYS:
         arrays[f"next_{key}"] = td["next", key].numpy()
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         np.savez(f, **arrays)
@@ -328,7 +371,7 @@ def load_demonstrations(path: str | os.PathLike) -> TensorDict:
             terminals=arrays.get("terminals"),
             source=f"'{path.name}'",
         )
-    needed = ["observation", "action", "episode"] + [f"next_{k}" for k in _NEXT_KEYS]
+    needed = ["observation", "action", "episode"] + [f"next_{k}" for k in NEXT_KEYS]
     missing = [k for k in needed if k not in arrays]
     if missing:
         raise DataError(
@@ -341,7 +384,7 @@ def load_demonstrations(path: str | os.PathLike) -> TensorDict:
                 "observation": torch.as_tensor(arrays["observation"]),
                 "action": torch.as_tensor(arrays["action"]),
                 "episode": torch.as_tensor(arrays["episode"]),
-                "next": {k: torch.as_tensor(arrays[f"next_{k}"]) for k in _NEXT_KEYS},
+                "next": {k: torch.as_tensor(arrays[f"next_{k}"]) for k in NEXT_KEYS},
             },
             batch_size=[n],
         )

@@ -19,7 +19,7 @@ from torchrl.record.loggers import Logger
 
 from ccil_rl.data.buffers import BC_KEYS, DYNAMICS_KEYS, make_buffer
 from ccil_rl.data.demos import (
-    collect_demonstrations,
+    collect_in_chunks,
     load_demonstrations,
     num_episodes,
     save_demonstrations,
@@ -91,12 +91,13 @@ def prepare_demonstrations(cfg: DictConfig, task: TaskSpec) -> TensorDictBase:
     if count is None:
         raise ConfigError(f"task.demos: task '{task.name}' has no demonstration count; give task.demos=N episodes "
                           "to collect with its expert")
-    steps = episode_steps(cfg, task)
-    env = task.make_env(count, cfg.data.seed)
-    memory.check_demonstrations_fit(count, steps, memory.rollout_bytes_per_step(env), available=memory.available_memory())
-    demos = collect_demonstrations(env, task.make_expert(), count, steps,
-                                   success_fn=task.success_fn, only_successful=task.successful_demos_only)
-    env.close()
+    steps, chunk = episode_steps(cfg, task), cfg.data.chunk_episodes
+    probe = task.make_env(1, cfg.data.seed)
+    need = memory.collection_bytes(count, steps, memory.rollout_bytes_per_step(probe), memory.transition_bytes(probe), chunk)
+    probe.close()
+    memory.check_demonstrations_fit(count, steps, need, available=memory.available_memory())
+    demos = collect_in_chunks(task.make_env, task.make_expert(), count, steps, seed=cfg.data.seed, chunk_episodes=chunk,
+                              progress=cfg.progress, success_fn=task.success_fn, only_successful=task.successful_demos_only)
     return validate_demonstrations(demos, obs_dim=task.obs_dim, action_dim=task.action_dim)
 
 
