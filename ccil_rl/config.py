@@ -194,6 +194,10 @@ class BudgetConfig:
     max_policy_steps: Optional[int] = setting(None, "cap on each policy's optimiser steps; null: uncapped",
                                               optional(POSITIVE_INT))
     demos: Optional[int] = setting(None, "cap on the demonstration count; null: uncapped", optional(POSITIVE_INT))
+    max_certificate_labels: Optional[int] = setting(None, "cap on the accepted labels the Theorem 4.2/4.3 check runs "
+                                                    "on, drawn uniformly with a fixed seed (standard error of the "
+                                                    "within-bound fraction at most 0.5/√n); null: every one",
+                                                    optional(POSITIVE_INT), earlier=None)
     validation_episodes: int = setting(10, "episodes of each learning-curve probe on validation seeds (0: no "
                                        "probes)", at_least(0, "a non-negative integer"))
     max_episode_steps: Optional[int] = setting(None, "cap on demonstration and evaluation episode length; null: the "

@@ -120,6 +120,7 @@ def label_certificates(
     solver: str,
     iterations: int = 10,
     differentiable: bool = True,
+    max_labels: int | None = None,
 ) -> dict:
     """Theorem 4.2 (BackTrack) or 4.3 (DisturbedAction) bounds for every accepted label, against the truth.
 
@@ -136,8 +137,17 @@ def label_certificates(
     by power iteration through autograd, or, with ``differentiable=False`` (``next_state`` is a simulator), by
     :func:`finite_difference_norm`. Labels whose truth ``next_state`` does not determine (NaN rows) are left
     out of the check and counted in ``undetermined``.
+
+    With ``max_labels``, the check runs on that many accepted labels drawn uniformly without replacement (a fixed
+    seed, so the same labels give the same sample): the within-bound fraction of ``n`` labels has a standard error
+    of at most ``0.5 / √n`` (0.8 points at 4096), and the cost no longer grows with the demonstrations.
+    ``accepted`` counts the labels the sample was drawn from.
     """
     accepted = labels[labels["accepted"]]
+    population = accepted.shape[0]
+    if max_labels is not None and population > max_labels:
+        sample = torch.randperm(population, generator=torch.Generator().manual_seed(0))[:max_labels]
+        accepted = accepted[sample.sort().values]
     if accepted.shape[0] == 0:
         return {"labels": 0, "undetermined": 0, "within_bound_fraction": None, "bound": _distribution(torch.empty(0)),
                 "measured": _distribution(torch.empty(0))}
@@ -177,6 +187,7 @@ def label_certificates(
     return {
         "theorem": "4.2" if mode == "backtrack" else "4.3",
         "labels": int(known.sum()),
+        "accepted": population,
         "undetermined": int((~known).sum()),
         "within_bound_fraction": float((measured <= bound).float().mean()) if known.any() else None,
         "measured": _distribution(measured),

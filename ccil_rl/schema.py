@@ -102,6 +102,7 @@ class Certificate(_Certificate, total=False):
 
     theorem: str  # "4.2" or "4.3"; absent, like the figures below, when no label was accepted
     undetermined: int  # absent in files written before it was counted
+    accepted: int  # the accepted labels ``labels`` were drawn from (robustness.certificate_labels); absent before
     true_lipschitz_from: str
     distance_mean: float | None
     true_state_lipschitz_mean: float | None

@@ -116,6 +116,27 @@ def test_a_discontinuity_between_a_label_and_its_expert_point_breaks_the_certifi
     assert cert["within_bound_fraction"] < 1.0
 
 
+def test_a_sampled_certificate_estimates_the_full_check_on_that_many_labels(linear_model):
+    """``max_labels`` checks a fixed uniform sample: its within-bound fraction lies within three standard errors
+    of the full check's, the same labels give the same sample, and the truth sees only the sample's rows."""
+    model, demos, next_state = linear_model
+    labels = CorrectiveLabeler(model, mode="disturbed_action", solver="fixed_point", num_draws=3, action_noise=0.05)(demos)
+    half_off = lambda s, a: next_state(s, a) + (s[..., :1] > 0).float() * 0.3  # a jump across half the space
+    full = label_certificates(labels, demos, model, half_off, mode="disturbed_action", solver="fixed_point")
+    assert 0.1 < full["within_bound_fraction"] < 0.9 and full["labels"] > 1000
+    rows = []
+    counting = lambda s, a: (rows.append(s.shape[0]), half_off(s, a))[1]
+    sampled = label_certificates(labels, demos, model, counting, mode="disturbed_action", solver="fixed_point",
+                                 max_labels=200)
+    assert sampled["labels"] == 200 and sampled["accepted"] == full["labels"] == full["accepted"]
+    assert max(rows) <= 200
+    p = full["within_bound_fraction"]
+    assert abs(sampled["within_bound_fraction"] - p) < 3 * (p * (1 - p) / 200) ** 0.5
+    again = label_certificates(labels, demos, model, half_off, mode="disturbed_action", solver="fixed_point",
+                               max_labels=200)
+    assert again == sampled
+
+
 def test_robustness_lands_in_results_json(tmp_path):
     proc, _ = run_cli("task=pendulum_cont", *COMMON, "seeds=[0]", "robustness.enabled=true", "robustness.episodes=2",
                       "robustness.levels=[0.0,0.1]", run_dir=tmp_path)

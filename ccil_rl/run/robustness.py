@@ -40,7 +40,8 @@ def certify_labels(cfg: DictConfig, task: TaskSpec, labels: TensorDictBase | Non
         return None
     truth = (timer or StageTimer()).timed("certificate_simulator", truth)
     return label_certificates(labels, demos, model, truth, mode=cfg.labels.mode, solver=cfg.labels.solver,
-                              differentiable=task.true_dynamics is not None)
+                              differentiable=task.true_dynamics is not None,
+                              max_labels=cfg.budget.get("max_certificate_labels"))  # .get: absent from older configs
 
 
 def robustness_figures(

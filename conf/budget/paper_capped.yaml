@@ -5,3 +5,5 @@ seeds: [100, 101, 102, 103, 104, 105, 106, 107, 108, 109]
 eval_episodes: 100
 max_dynamics_steps: 5000
 max_policy_steps: 10000
+# the label certificates on a uniform sample of 4096 accepted labels (standard error under 0.8 points)
+max_certificate_labels: 4096
