@@ -1,7 +1,7 @@
 """The table of an ablation folder: ``python scripts/ablation_table.py results/ablations/<name>``.
 
 The folder holds ``variants.json`` (``{variant: {"code": commit, "about": text, "command": template with
-{task} and {data}}}``) and, per variant and task, the run's ``results.json`` and ``seed<N>.json`` files
+{task} and {data}, optionally "notes": {task: text}}}``, the notes listed under the table) and, per variant and task, the run's ``results.json`` and ``seed<N>.json`` files
 (``<variant>/<task>/``). Writes ``README.md`` beside them: per task and variant, each method's mean return ± std
 over the seeds, CCIL − BC with its seed wins, the optimiser steps (BC / NoiseBC / CCIL) and the minutes the seeds'
 stages took (one thread each, on cores shared with other work: an upper bound on their cost).
@@ -46,6 +46,8 @@ def table(folder: Path) -> str:
             path = folder / variant / task / "results.json"
             if path.exists():
                 lines.append(row(task, variant, json.loads(path.read_text())))
+    notes = [f"- {task}, {name}: {text}" for name, v in variants.items() for task, text in v.get("notes", {}).items()]
+    lines += ["", *notes] if notes else []
     return "\n".join(lines) + "\n"
 
 
