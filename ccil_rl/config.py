@@ -49,6 +49,8 @@ class TaskConfig:
                         "conf/task/<name>.yaml sets the rest)")
     demos: Optional[int] = setting(None, "demonstration episodes; null: the task's count (appendix Table 3)",
                                    optional(POSITIVE_INT))
+    observe_progress: bool = setting(True, "drone tasks: the observation's 21st value, the episode progress τ; false: "
+                                     "the release's 20 values (ccil_rl.domains.drone.without_progress)", earlier=True)
     # task=gym only (conf/task/gym.yaml): the env is read off its own spaces (ccil_rl.run.task)
     env_id: Optional[str] = setting(None, "task=gym: the gymnasium env id (e.g. InvertedDoublePendulum-v5); null: "
                                     "task.entry_point, or the env a data=minari dataset records", earlier=None)

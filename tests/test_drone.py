@@ -386,3 +386,27 @@ def test_success_criterion():
     # going around the gate fails even with a loose tolerance; flying through it passes
     loose = partial(tracking_success, tolerance=1.0, gate=True)(rollout)
     assert loose.tolist() == [True, True, True, False, False]
+
+
+def test_without_progress_the_policy_sees_the_first_20_values_of_the_same_flight():
+    """``task.observe_progress=false`` hides τ and changes nothing else: same states, rewards and success."""
+    from ccil_rl.domains.drone import without_progress
+
+    full, short = get_task("drone_flythrough"), without_progress("drone_flythrough")
+    assert (full.obs_dim, short.obs_dim) == (21, 20) and short.divergence_reward == full.divergence_reward
+    expert = make_drone_expert()
+    a = full.make_env(3, 7).rollout(300, expert, break_when_any_done=False)
+    b = short.make_env(3, 7).rollout(300, expert, break_when_any_done=False)
+    check_env_specs(short.make_env(2, 0))
+    assert torch.equal(b["observation"], a["observation"][..., :20])
+    assert torch.equal(b["next", "state"], a["next", "state"]) and torch.equal(b["next", "reward"], a["next", "reward"])
+    assert torch.equal(short.success_fn(b), full.success_fn(a))
+
+
+def test_the_true_dynamics_without_progress_is_the_drone_step_of_the_first_20_values():
+    g = torch.Generator().manual_seed(3)
+    obs, action = _random_flight_obs(64, g), torch.rand(64, 4, generator=g) * 2 - 1
+    step = D.drone_step_without_progress(obs[:, :20], action)
+    assert torch.equal(step, D.drone_step(obs, action)[:, :20])
+    with pytest.raises(ValueError, match=r"\[\.\.\., 20\]"):
+        D.drone_step_without_progress(obs, action)

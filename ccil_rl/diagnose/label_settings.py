@@ -29,7 +29,7 @@ from ccil_rl.config import compose_config  # noqa: E402
 from ccil_rl.data.demos import split_episodes  # noqa: E402
 from ccil_rl.labels.neighbours import nearest_rows  # noqa: E402
 from ccil_rl.run.stages import generate_labels, prepare_demonstrations, train_dynamics, train_policy  # noqa: E402
-from ccil_rl.tasks import get_task  # noqa: E402
+from ccil_rl.run.task import make_task  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -56,7 +56,7 @@ def main(args: argparse.Namespace) -> None:
     if args.demos is not None:
         overrides.append(f"budget.demos={args.demos}")
     cfg = compose_config(overrides)
-    task = get_task(cfg.task.name)
+    task = make_task(cfg)
     torch.manual_seed(args.seed)
     demos = prepare_demonstrations(cfg, task)
     scale = demos["observation"].std(0)

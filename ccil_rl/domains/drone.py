@@ -60,9 +60,10 @@ def tracking_success(rollout: TensorDictBase, *, tolerance: float, gate: bool) -
     return success
 
 
-def _drone_task(name: str, course: str, tolerance: float, num_demos: int, description: str) -> TaskSpec:
+def _drone_task(name: str, course: str, tolerance: float, num_demos: int, description: str,
+                observe_progress: bool = True) -> TaskSpec:
     def make_env(num_envs: int = 1, seed: int = 0) -> EnvBase:
-        return drone.make_drone_env(course, num_envs, seed)
+        return drone.make_drone_env(course, num_envs, seed, observe_progress=observe_progress)
 
     return TaskSpec(
         name=name,
@@ -71,26 +72,29 @@ def _drone_task(name: str, course: str, tolerance: float, num_demos: int, descri
         make_expert=partial(make_drone_expert, RELEASE_ACTUATION_NOISE_RPM),
         num_demos=num_demos,
         horizon=drone.EPISODE_STEPS,
-        obs_dim=drone.OBS_DIM,
+        obs_dim=drone.OBS_DIM if observe_progress else drone.OBS_DIM_WITHOUT_PROGRESS,
         action_dim=drone.ACTION_DIM,
         action_low=-torch.ones(drone.ACTION_DIM),
         action_high=torch.ones(drone.ACTION_DIM),
         success_fn=partial(tracking_success, tolerance=tolerance, gate=drone.COURSES[course].gate),
-        true_dynamics=drone.drone_step,
+        true_dynamics=drone.drone_step if observe_progress else drone.drone_step_without_progress,
         kick_velocity=(10, 11, 12),  # linear velocity
         divergence_reward=DIVERGENCE_REWARD,
-        description=description,
+        description=description + ("" if observe_progress else "; the observation leaves out the episode progress "
+                                   "τ (20 values, as in the release)"),
     )
 
 
-TASKS: dict[str, TaskSpec] = {
-    "drone_hover": _drone_task(
-        "drone_hover", "hover", 0.05, 5, "Crazyflie hover at (0, 0, 0.7) reached along a straight line"
-    ),
-    "drone_circle": _drone_task(
-        "drone_circle", "circle", 0.1, 50, "Crazyflie tracing a circle of radius 0.3 m"
-    ),
-    "drone_flythrough": _drone_task(
-        "drone_flythrough", "flythrough", 0.1, 50, "Crazyflie flying to (0, -1.8, 0.45) through a gate at y = -1"
-    ),
+# name: (course, success tolerance in m, the release's demonstration count, description)
+_COURSES = {
+    "drone_hover": ("hover", 0.05, 5, "Crazyflie hover at (0, 0, 0.7) reached along a straight line"),
+    "drone_circle": ("circle", 0.1, 50, "Crazyflie tracing a circle of radius 0.3 m"),
+    "drone_flythrough": ("flythrough", 0.1, 50, "Crazyflie flying to (0, -1.8, 0.45) through a gate at y = -1"),
 }
+TASKS: dict[str, TaskSpec] = {name: _drone_task(name, *course) for name, course in _COURSES.items()}
+
+
+def without_progress(name: str) -> TaskSpec:
+    """Drone task ``name`` with the release's 20-value observation: the episode progress τ left out
+    (``task.observe_progress=false``), so a policy cannot play a schedule from the clock."""
+    return _drone_task(name, *_COURSES[name], observe_progress=False)

@@ -77,6 +77,7 @@ POS, QUAT, RPY, VEL, ANG_VEL, LAST_ACTION, PHASE = (
     slice(0, 3), slice(3, 7), slice(7, 10), slice(10, 13), slice(13, 16), slice(16, 20), slice(20, 21)
 )
 COURSE_DIM = 7  # start (3), goal (3), radius (1)
+OBS_DIM_WITHOUT_PROGRESS = PHASE.start  # the release's observation: the episode progress τ left out
 
 # axis-aligned boxes (centre xyz, half-extent xyz): the two posts of ten 5 cm cubes and the 0.8 m bar on top
 GATE_BOXES = (
@@ -265,7 +266,8 @@ class DroneEnv(EnvBase):
 
     A tensordict entry ``applied_action`` next to ``action`` is executed instead of it (the expert's execution
     noise during demonstrations: the rollout then records the clean ``action`` as the label). The env never
-    truncates; :func:`make_drone_env` adds the 4800-step limit.
+    truncates; :func:`make_drone_env` adds the 4800-step limit. With ``observe_progress=False`` the observation
+    leaves out the episode progress τ (20 values, as in the release); ``state`` always holds all 21.
     """
 
     batch_locked = True
@@ -277,12 +279,14 @@ class DroneEnv(EnvBase):
         *,
         seed: int | None = None,
         device: str | torch.device = "cpu",
+        observe_progress: bool = True,
     ) -> None:
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.course = course
+        self.obs_dim = OBS_DIM if observe_progress else OBS_DIM_WITHOUT_PROGRESS
         n = num_envs
         self.observation_spec = Composite(
-            observation=Unbounded(shape=(n, OBS_DIM), dtype=torch.float32, device=device),
+            observation=Unbounded(shape=(n, self.obs_dim), dtype=torch.float32, device=device),
             state=Unbounded(shape=(n, OBS_DIM), dtype=torch.float32, device=device),
             target=Unbounded(shape=(n, 3), dtype=torch.float32, device=device),
             course=Unbounded(shape=(n, COURSE_DIM), dtype=torch.float32, device=device),
@@ -316,7 +320,7 @@ class DroneEnv(EnvBase):
         course = torch.cat((pos, goal, radius), dim=-1)
         target = target_position(self.course, course, obs[:, PHASE])
         return TensorDict(
-            {"observation": obs, "state": obs.clone(), "target": target, "course": course},
+            {"observation": obs[:, :self.obs_dim].clone(), "state": obs, "target": target, "course": course},
             batch_size=self.batch_size,
             device=self.device,
         )
@@ -335,8 +339,8 @@ class DroneEnv(EnvBase):
             terminated = torch.zeros((*self.batch_size, 1), dtype=torch.bool, device=self.device)
         return TensorDict(
             {
-                "observation": nxt,
-                "state": nxt.clone(),
+                "observation": nxt[:, :self.obs_dim].clone(),
+                "state": nxt,
                 "target": target,
                 "course": course.clone(),
                 "reward": reward,
@@ -349,9 +353,18 @@ class DroneEnv(EnvBase):
 
 
 def make_drone_env(
-    task: str, num_envs: int = 1, seed: int = 0, *, max_steps: int = EPISODE_STEPS
+    task: str, num_envs: int = 1, seed: int = 0, *, max_steps: int = EPISODE_STEPS, observe_progress: bool = True
 ) -> TransformedEnv:
     """A seeded batch of drones flying ``task`` (``hover``, ``circle`` or ``flythrough``) for 20 s episodes."""
     if task not in COURSES:
         raise ValueError(f"task must be one of {sorted(COURSES)}, got {task!r}")
-    return TransformedEnv(DroneEnv(num_envs, COURSES[task], seed=seed), StepCounter(max_steps=max_steps))
+    return TransformedEnv(DroneEnv(num_envs, COURSES[task], seed=seed, observe_progress=observe_progress),
+                          StepCounter(max_steps=max_steps))
+
+
+def drone_step_without_progress(observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+    """:func:`drone_step` on observations without the progress τ ``[..., 20]``: τ steers no part of the motion."""
+    if observation.shape[-1] != OBS_DIM_WITHOUT_PROGRESS:
+        raise ValueError(f"expected observations [..., {OBS_DIM_WITHOUT_PROGRESS}], got {tuple(observation.shape)}")
+    progress = observation.new_zeros(*observation.shape[:-1], 1)
+    return drone_step(torch.cat((observation, progress), -1), action)[..., :OBS_DIM_WITHOUT_PROGRESS]

@@ -8,6 +8,7 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
 
 from ccil_rl.data.loaders import minari_env_spec
+from ccil_rl.domains import drone
 from ccil_rl.domains.gym import NAME as GYM, gym_task
 from ccil_rl.entry_points import load_entry_point, one_line
 from ccil_rl.envs.gym import EnvMaker, env_maker
@@ -26,6 +27,11 @@ def make_task(cfg: DictConfig) -> TaskSpec:
         given = [f for f in GYM_FIELDS if task.get(f) not in (None, {})]
         if given:
             raise ConfigError(f"task.{given[0]}: only read with task=gym; task '{task.name}' has its own env")
+        if not task.get("observe_progress", True):  # .get: absent from older configs
+            if task.name not in drone.TASKS:
+                raise ConfigError(f"task.observe_progress: only the drone tasks ({', '.join(drone.TASKS)}) observe "
+                                  f"an episode progress to leave out, not '{task.name}'")
+            return drone.without_progress(task.name)
         return get_task(task.name)
     make, label, field = _env_source(cfg)
     return gym_task(make, label=label, field=field, success_key=task.success_key,
