@@ -1,11 +1,17 @@
 """Gymnasium's v5 MuJoCo locomotion envs as batched TorchRL envs (one row per independent episode).
 
-Rows are the sub-envs of a gymnasium ``SyncVectorEnv`` in same-step autoreset mode, so one batched policy
-call acts in all of them; TorchRL writes the true terminal observation into ``("next", "observation")``.
+Rows are the sub-envs of a :class:`~ccil_rl.envs.mujoco_vector.MujocoVectorEnv`, gymnasium's ``SyncVectorEnv`` in
+same-step autoreset mode with a batched ``step``: each row's MuJoCo steps run on its sub-env's own ``MjData``, and
+observations, rewards and termination are formed for all rows at once in numpy, bit-identical to the sub-envs' own
+``step`` (a 20-row Hopper or Ant env steps about 1.5× as fast, ``benchmarks/mujoco_vector.py``); resets and
+seeding are the sub-envs' own. One batched policy call acts in all rows; TorchRL writes the true terminal
+observation into ``("next", "observation")``.
 Observations are float32 and only ``observation`` is kept (the envs' info entries are dropped). Ant's leaves out
 the contact forces (27 values), as they were in effect in the paper's D4RL data (see :data:`GYM_KWARGS`).
 """
 from __future__ import annotations
+
+from typing import Callable
 
 import gymnasium as gym
 import mujoco
@@ -14,6 +20,7 @@ import numpy as np
 import torch
 from torchrl.envs import DoubleToFloat, EnvBase, SelectTransform, TransformedEnv
 
+from ccil_rl.envs.mujoco_vector import MujocoVectorEnv
 from ccil_rl.errors import ConfigError
 
 GYM_IDS = {
@@ -47,18 +54,21 @@ def make_gym_env(task: str, **kwargs) -> gym.Env:
     return gym.make(GYM_IDS[task], **GYM_KWARGS.get(task, {}), **kwargs)
 
 
-def make_mujoco_env(task: str, num_envs: int = 1, seed: int = 0) -> EnvBase:
-    """``num_envs`` seeded episodes of ``task`` (one of :data:`GYM_IDS`) with the envs' own termination."""
+def make_mujoco_env(task: str, num_envs: int = 1, seed: int = 0,
+                    vector_env: Callable[[list[Callable[[], gym.Env]]], gym.vector.VectorEnv] = MujocoVectorEnv,
+                    ) -> EnvBase:
+    """``num_envs`` seeded episodes of ``task`` (one of :data:`GYM_IDS`) with the envs' own termination.
+
+    ``vector_env`` batches the sub-envs' constructors; gymnasium's own ``SyncVectorEnv`` in same-step autoreset
+    mode gives the same rows, slower (the reference of the tests and the benchmark)."""
     if task not in GYM_IDS:
         raise ConfigError(f"mujoco task '{task}' unknown; known: {', '.join(GYM_IDS)}")
     if num_envs < 1:
         raise ConfigError(f"num_envs must be >= 1, got {num_envs}")
     from torchrl.envs import GymWrapper
 
-    vector = gym.vector.SyncVectorEnv(
-        [lambda: DropInfo(make_gym_env(task, max_episode_steps=EPISODE_STEPS)) for _ in range(num_envs)],
-        autoreset_mode=gym.vector.AutoresetMode.SAME_STEP,
-    )
+    vector = vector_env([lambda: DropInfo(make_gym_env(task, max_episode_steps=EPISODE_STEPS))
+                         for _ in range(num_envs)])
     env = GymWrapper(vector)
     env.set_seed(seed)
     return TransformedEnv(env, DoubleToFloat()).append_transform(SelectTransform("observation"))
