@@ -301,3 +301,23 @@ def test_schema_checker_names_a_missing_key_and_a_wrong_type():
 @pytest.mark.parametrize("path", sorted((REPO_ROOT / "results").glob("*.json")), ids=lambda p: p.stem)
 def test_every_committed_results_file_matches_the_schema(path):
     assert schema_problems(json.loads(path.read_text()), schema.Results) == []
+
+
+def test_the_paper_against_ours_has_a_row_per_tabled_task_with_both_sides_normalised(workspace):
+    from ccil_rl.report.paper_vs_ours import paper_vs_ours_table
+    from ccil_rl.report.published import PUBLISHED, PUBLISHED_SUCCESS
+
+    results, _ = workspace
+    loaded = report.load_results(results)
+    rows = [line for line in paper_vs_ours_table(loaded, results) if line.startswith("| ") and "---" not in line][1:]
+    tabled = [r for r in loaded.values() if r["task"] in PUBLISHED or r["task"] in PUBLISHED_SUCCESS]
+    assert len(rows) == len(tabled) > 0
+    hopper = next(line for line in rows if line.startswith("| hopper | our expert |"))
+    random = report.load_reference(results, "hopper")["return_mean"]
+    paper = [(PUBLISHED["hopper"][m][0] - random) / (PUBLISHED["hopper"]["expert"] - random) for m in ("bc", "noisebc", "ccil")]
+    ours = report.normalised_scores(loaded["hopper"], report.load_reference(results, "hopper"))
+    assert f"| {paper[0]:.2f} / {paper[1]:.2f} / {paper[2]:.2f} |" in hopper
+    assert f"| {ours['bc']:.2f} / {ours['noisebc']:.2f} / {ours['ccil']:.2f} |" in hopper
+    assert f"| {paper[2] - paper[0]:+.2f} |" in hopper
+    comparison = loaded["hopper"]["comparisons"]["ccil_vs_bc"]
+    assert f"({comparison['wins']}/{comparison['seeds']}, p = {comparison['p_value']:.2f}) |" in hopper

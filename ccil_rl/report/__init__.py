@@ -10,7 +10,7 @@ refreshes the project README's results and performance sections between their ma
 JSON alone: running it twice changes nothing.
 
 Modules: ``published`` (the paper's numbers), ``markdown`` (tables from declared columns), ``names``,
-``load``, ``scores`` (normalisation), ``summary`` (the main table and lines under it), ``bounded`` (success,
+``load``, ``scores`` (normalisation), ``summary`` (the main table and lines under it), ``paper_vs_ours`` (both sides' normalised scores), ``bounded`` (success,
 median return and diverged share where a task declares divergence), ``tables`` (labels,
 robustness, certificates, selection, provenance), ``records`` (the benchmark table), ``data_curves`` (the
 data-efficiency curves' figure and findings), ``plots`` and ``document`` (assembly and the command line). This package

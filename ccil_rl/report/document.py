@@ -13,6 +13,7 @@ from pathlib import Path
 from ccil_rl.diagnose import records as record_tables  # the module, read at call time: it imports this package
 from ccil_rl.report import data_curves
 from ccil_rl.report.bounded import bounded_table
+from ccil_rl.report.paper_vs_ours import paper_vs_ours_table
 from ccil_rl.report.load import load_results
 from ccil_rl.report.plots import plot_normalised, plot_returns, plot_robustness, plot_selection
 from ccil_rl.report.records import performance_markdown
@@ -36,6 +37,7 @@ def full_report(results: dict[str, Results], directory: Path, has_normalised: bo
     if has_normalised:
         lines += ["![normalised scores](normalized.png)", ""]
     lines += [*_section("## Data-efficiency curves", data_curves.section(directory, "curves.png", tables=True)),
+              *_section("## The paper against ours", paper_vs_ours_table(results, directory)),
               *_section("## Bounded scores", bounded_table(results, directory)),
               *_section("## Per-seed mean returns", per_seed_lines(results)),
               *_section("## Labels and dynamics (means over seeds)", label_table(results)),
@@ -53,7 +55,8 @@ def full_report(results: dict[str, Results], directory: Path, has_normalised: bo
 
 def readme_section(results: dict[str, Results], directory: Path, has_normalised: bool) -> str:
     """The project README's results section: the headline table and a link to the full report."""
-    lines = [*summary_lines(results, directory),
+    lines = [*summary_lines(results, directory), "### The paper against ours", "",
+             *paper_vs_ours_table(results, directory), "",
              "Full report with per-seed values, label diagnostics and provenance: [results/README.md](results/README.md).",
              "", "![per-task returns](results/returns.png)"]
     if has_normalised:
