@@ -145,6 +145,10 @@ class LabelsConfig:
     error_quantile: Optional[float] = setting(None, "keep only labels whose estimated label error is within this "
                                               "quantile of the converged ones; null: keep all",
                                               optional(interval(0, 1)))
+    max_transitions: Optional[int] = setting(None, "label a uniform sample of this many expert transitions (a "
+                                             "fixed seed per training seed), so the label stage's cost stops growing "
+                                             "with the demonstrations; null: every one", optional(POSITIVE_INT),
+                                             earlier=None)
 
 
 @dataclass

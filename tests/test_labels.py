@@ -290,3 +290,27 @@ def test_chunking_keeps_everything_but_the_draws(linear_system):
     chunked = CorrectiveLabeler(f, mode="backtrack", solver="newton", chunk_size=37)(td)
     torch.testing.assert_close(chunked["observation"], whole["observation"])
     assert torch.equal(chunked["source_index"], whole["source_index"])
+
+
+def test_a_label_cap_labels_a_seeded_uniform_sample_and_keeps_source_rows_of_the_demonstrations(pendulum_demos):
+    """``labels.max_transitions``: that many expert rows labelled, each label's ``source_index`` the row of the
+    full demonstrations it came from; the same seed gives the same sample, another seed another; no cap: all."""
+    from omegaconf import OmegaConf
+
+    from ccil_rl.config import compose_config
+    from ccil_rl.run.stages import generate_labels, labelled_transitions
+
+    task, demos = get_task("pendulum_cont"), pendulum_demos["pendulum_cont"]
+    cfg = compose_config(["task=pendulum_cont", "labels=known_dynamics", "labels.mode=disturbed_action", "labels.num_draws=2",
+                          "labels.max_transitions=50"])
+    labels, stats = generate_labels(demos, cfg.labels, task, model=None, seed=3)
+    assert stats["generated"] == labels.shape[0] == 100
+    sources = labels["source_index"]
+    assert torch.equal(sources, labelled_transitions(demos.shape[0], 50, 3).repeat_interleave(2))
+    assert sources.unique().numel() == 50 and sources.max() > 200  # drawn across both episodes, not the first rows
+    nxt = demos["next", "observation"][sources]
+    torch.testing.assert_close(labels["target_observation"], nxt)  # DisturbedAction aims at the source's successor
+    assert not torch.equal(labelled_transitions(demos.shape[0], 50, 4), labelled_transitions(demos.shape[0], 50, 3))
+    assert labelled_transitions(demos.shape[0], demos.shape[0], 3) is None
+    OmegaConf.update(cfg, "labels.max_transitions", None)
+    assert generate_labels(demos, cfg.labels, task, model=None, seed=3)[0].shape[0] == 2 * demos.shape[0]

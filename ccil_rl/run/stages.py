@@ -223,11 +223,23 @@ def _fit_candidate(fit: Callable[..., tuple[ResidualDynamics, dict]], max_steps:
 
 
 # --------------------------------------------------------------------------------------------- labels
+def labelled_transitions(n: int, cap: int | None, seed: int) -> torch.Tensor | None:
+    """The expert rows to label: None (all of them) without a ``cap`` or with ``n <= cap``, else ``cap`` rows drawn
+    uniformly without replacement by a generator of ``seed``, in ascending order."""
+    if cap is None or n <= cap:
+        return None
+    return torch.randperm(n, generator=torch.Generator().manual_seed(seed))[:cap].sort().values
+
+
 def generate_labels(
     demos: TensorDictBase, lcfg: DictConfig, task: TaskSpec, *, model: ResidualDynamics | None, seed: int,
 ) -> tuple[TensorDictBase, dict]:
-    """Corrective labels for every expert transition, and their counts and error figures."""
-    labels = make_labeler(lcfg, task, model, seed)(demos)
+    """Corrective labels for every expert transition (or a uniform sample of ``labels.max_transitions`` of them,
+    ``source_index`` still counting rows of ``demos``), and their counts and error figures."""
+    sample = labelled_transitions(demos.shape[0], lcfg.get("max_transitions"), seed)  # .get: absent from older configs
+    labels = make_labeler(lcfg, task, model, seed)(demos if sample is None else demos[sample])
+    if sample is not None:
+        labels["source_index"] = sample[labels["source_index"]]
     accepted = labels["accepted"]
     stats: dict[str, Any] = {
         "generated": int(labels.shape[0]),
