@@ -116,6 +116,33 @@ def test_labeler_accepts_a_residual_dynamics_model(linear_system):
     torch.testing.assert_close(labels["observation"], expected)
 
 
+@pytest.mark.parametrize("activation", ["relu", "tanh"])
+def test_the_models_own_state_jacobian_is_the_one_torch_func_gives(linear_system, activation):
+    _, _, _, td = linear_system
+    torch.manual_seed(1)
+    model = ResidualDynamics(3, 2, hidden=(32, 32), activation=activation).fit_normalization(td)
+    g = torch.Generator().manual_seed(2)
+    s, a = 2 * torch.randn(300, 3, generator=g), torch.randn(300, 2, generator=g)
+    ours = model.state_jacobian(s, a, chunk=128)  # three chunks
+    assert ours.shape == (300, 3, 3)
+    torch.testing.assert_close(ours, state_jacobian(model.residual, s, a), rtol=1e-5, atol=1e-6)
+
+
+def test_newton_labels_on_a_model_are_the_roots_the_torch_func_jacobian_finds(linear_system):
+    """The model's own Jacobian changes only how Newton's steps are computed: the same labels converge, to roots
+    within the tolerance, a rounding apart."""
+    _, _, _, td = linear_system
+    torch.manual_seed(0)
+    model = ResidualDynamics(3, 2, hidden=(32, 32), activation="tanh").fit_normalization(td)
+    settings = dict(mode="disturbed_action", solver="newton", num_draws=2, action_noise=0.1, tolerance=1e-5)
+    ours = CorrectiveLabeler(model, **settings)(td)
+    plain = CorrectiveLabeler(lambda s, a: model.residual(s, a), **settings)(td)  # no model: torch.func Jacobian
+    assert torch.equal(ours["converged"], plain["converged"]) and ours["converged"].float().mean() > 0.9
+    torch.testing.assert_close(ours["observation"], plain["observation"], rtol=0, atol=1e-4)
+    root = (ours["observation"] + model.residual(ours["observation"], ours["action"]) - ours["target_observation"])
+    assert (root.norm(dim=-1)[ours["converged"]] <= 1e-5).all()
+
+
 # --------------------------------------------------------------------------------- known dynamics
 @pytest.fixture(scope="module")
 def pendulum_demos():

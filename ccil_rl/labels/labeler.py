@@ -138,8 +138,12 @@ class CorrectiveLabeler(TensorDictModuleBase):
         if self.solver == "explicit":
             state = target - self.residual_fn(init, action)
             return state, torch.isfinite(state).all(-1)
-        solve = solve_newton if self.solver == "newton" else solve_fixed_point
-        state, converged, _ = solve(
+        if self.solver == "newton":
+            jacobian = None if self.model is None else self.model.state_jacobian
+            state, converged, _ = solve_newton(self.residual_fn, init, action, target, tolerance=self.tolerance,
+                                               max_iterations=self.max_iterations, jacobian=jacobian)
+            return state, converged
+        state, converged, _ = solve_fixed_point(
             self.residual_fn, init, action, target, tolerance=self.tolerance, max_iterations=self.max_iterations
         )
         return state, converged

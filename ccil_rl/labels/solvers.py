@@ -64,9 +64,12 @@ def solve_newton(
     *,
     tolerance: float,
     max_iterations: int,
+    jacobian: ResidualFn | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Newton's method with ``J = I + ∂f/∂s``, batched with a convergence mask: only the samples that
-    have not converged are evaluated and updated. Returns (s, converged, ‖residual‖)."""
+    have not converged are evaluated and updated. ``jacobian(s, a)`` gives ``∂f/∂s`` where ``fn`` has a cheaper
+    way than :func:`state_jacobian` (a :class:`~ccil_rl.modules.dynamics.ResidualDynamics`' own linearisation).
+    Returns (s, converged, ‖residual‖)."""
     state = init.clone()
     eye = torch.eye(state.shape[-1], dtype=state.dtype, device=state.device)
     active = torch.ones(state.shape[:-1], dtype=torch.bool, device=state.device)
@@ -81,7 +84,7 @@ def solve_newton(
         if not bool(unfinished.any()):
             break
         s, a, r = s[unfinished], a[unfinished], r[unfinished]
-        jac = eye + state_jacobian(fn, s, a)
+        jac = eye + (state_jacobian(fn, s, a) if jacobian is None else jacobian(s, a))
         step = torch.linalg.solve(jac, r.unsqueeze(-1)).squeeze(-1)
         state[idx[unfinished]] = s - step
     res = root_residual(fn, state, action, target).norm(dim=-1)

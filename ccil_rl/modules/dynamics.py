@@ -92,6 +92,19 @@ class ResidualDynamics(nn.Module):
         return self.residual_norm.inverse(out), (jvp_fn, vjp_fn)
 
     @torch.no_grad()
+    def state_jacobian(self, observation: torch.Tensor, action: torch.Tensor, chunk: int = 2048) -> torch.Tensor:
+        """Per-row ``∂f̂/∂s`` ``[B, d, d]`` in raw units, from one forward pass per ``chunk`` rows: every basis vector
+        pushed through the network's own linearisation at once, instead of a ``torch.func`` pass per state dimension."""
+        d = self.obs_dim
+        basis = torch.eye(d, dtype=observation.dtype, device=observation.device).unsqueeze(1)
+        blocks = []
+        for i in range(0, observation.shape[0], chunk):
+            _, (jvp_fn, _) = self.linearize(observation[i:i + chunk], action[i:i + chunk], wrt="state")
+            rows = min(chunk, observation.shape[0] - i)
+            blocks.append(jvp_fn(basis.expand(d, rows, d)).permute(1, 2, 0))  # [rows, out, in]
+        return torch.cat(blocks) if blocks else observation.new_empty(0, d, d)
+
+    @torch.no_grad()
     def state_jacobian_norm(
         self, observation: torch.Tensor, action: torch.Tensor, iterations: int = 20
     ) -> torch.Tensor:
