@@ -4,7 +4,7 @@ The folder holds ``study.json`` (``{"code": commit, "command": template, "about"
 the steps declared before their results) and one folder per run
 (``<task>-<methods>-d<demos>-tau_<true|false>/``, each with the run's ``results.json`` and ``seed<N>.json``).
 Writes ``README.md`` (per run and method: success rate, median return, diverged share and mean return, pooled over
-the seeds' evaluation episodes, with the run's minutes) and ``success.png`` (success rate against the number of
+the seeds' evaluation episodes, with the run's minutes, and the feedback gains of ``feedback_gains.json`` where present) and ``success.png`` (success rate against the number of
 demonstrations, one line per method and observation, per-seed rates as dots).
 """
 from __future__ import annotations
@@ -64,7 +64,30 @@ def table(folder: Path, runs: list[dict]) -> str:
                          f"{len(run['seeds'])} | {pct(s['success_rate'])} | {per_seed} | {s['return_median']:.4g} | "
                          f"{pct(s['diverged_fraction'])} | {s['return_mean']:.4g} | "
                          f"{minutes:.0f} |")
-    return "\n".join(lines) + "\n\n![success against demonstrations](success.png)\n"
+    lines += ["", "![success against demonstrations](success.png)", *gains_lines(folder)]
+    return "\n".join(lines) + "\n"
+
+
+def gains_lines(folder: Path) -> list[str]:
+    """The feedback-gain table of ``feedback_gains.json`` (``scripts/drone_feedback_gains.py``): per run and method,
+    the policy's gain ÷ the expert's per input group, mean over seeds; [] without the file."""
+    path = folder / "feedback_gains.json"
+    if not path.exists():
+        return []
+    records = sorted(json.loads(path.read_text()), key=lambda r: (r["task"], not r["observe_progress"], r["demonstrations"]))
+    groups = list(records[0]["gains"]["expert"])
+    lines = ["", "## Feedback gains", "", "How much each policy's action moves with each input, ÷ the PID expert's, at the "
+             f"expert's own states (`python scripts/drone_feedback_gains.py RUN_DIR... --out {path}`; mean over seeds; "
+             "1: the expert's gain, 0: the input ignored).", "",
+             f"| task | τ observed | demonstrations | method | {' | '.join(groups)} |", "|---|---|---|---|" + "---|" * len(groups)]
+    for r in records:
+        methods = sorted({key.split(" seed ")[0] for key in r["ratio_to_expert"]})
+        for method in methods:
+            rows = [v for k, v in r["ratio_to_expert"].items() if k.split(" seed ")[0] == method]
+            cells = " | ".join(f"{sum(row[g] for row in rows) / len(rows):.3g}" for g in groups)
+            lines.append(f"| {r['task']} | {'yes' if r['observe_progress'] else 'no'} | {r['demonstrations']} | "
+                         f"{NAMES[method]} | {cells} |")
+    return lines
 
 
 def plot(runs: list[dict], path: Path) -> None:
