@@ -51,6 +51,9 @@ class TaskConfig:
                                    optional(POSITIVE_INT))
     observe_progress: bool = setting(True, "drone tasks: the observation's 21st value, the episode progress τ; false: "
                                      "the release's 20 values (ccil_rl.domains.drone.without_progress)", earlier=True)
+    actuation_noise_rpm: Optional[float] = setting(None, "drone tasks: std of the Gaussian noise on the RPMs the "
+                                                   "expert's demonstrations execute, labelled with its clean command; "
+                                                   "null: the release's 0.1", optional(NON_NEGATIVE), earlier=None)
     # task=gym only (conf/task/gym.yaml): the env is read off its own spaces (ccil_rl.run.task)
     env_id: Optional[str] = setting(None, "task=gym: the gymnasium env id (e.g. InvertedDoublePendulum-v5); null: "
                                     "task.entry_point, or the env a data=minari dataset records", earlier=None)

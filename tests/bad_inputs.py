@@ -213,6 +213,8 @@ CASES: dict[str, tuple[str, Callable[[Path], list[str]], str]] = {
     "gym_success_key_missing": ("a success key the env's info does not hold", _const(
         "task=gym", "task.env_id=Pendulum-v1", "task.success_key=is_success"), "task.success_key"),
     "gym_field_for_registered_task": ("an env id for a registered task", _const("task.env_id=Pendulum-v1"), "task.env_id"),
+    "actuation_noise_off_the_drones": ("task.actuation_noise_rpm for a task without an actuation noise",
+                                       _const("task.actuation_noise_rpm=100"), "task.actuation_noise_rpm"),
     "progress_left_out_off_the_drones": ("task.observe_progress=false for a task without an episode progress",
                                          _const("task.observe_progress=false"), "task.observe_progress"),
     "gym_without_expert": ("data=expert for an env without an expert", _const("task=gym", "task.env_id=Pendulum-v1"),

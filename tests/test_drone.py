@@ -390,9 +390,9 @@ def test_success_criterion():
 
 def test_without_progress_the_policy_sees_the_first_20_values_of_the_same_flight():
     """``task.observe_progress=false`` hides τ and changes nothing else: same states, rewards and success."""
-    from ccil_rl.domains.drone import without_progress
+    from ccil_rl.domains.drone import drone_variant
 
-    full, short = get_task("drone_flythrough"), without_progress("drone_flythrough")
+    full, short = get_task("drone_flythrough"), drone_variant("drone_flythrough", observe_progress=False)
     assert (full.obs_dim, short.obs_dim) == (21, 20) and short.divergence_reward == full.divergence_reward
     expert = make_drone_expert()
     a = full.make_env(3, 7).rollout(300, expert, break_when_any_done=False)
@@ -410,3 +410,23 @@ def test_the_true_dynamics_without_progress_is_the_drone_step_of_the_first_20_va
     assert torch.equal(step, D.drone_step(obs, action)[:, :20])
     with pytest.raises(ValueError, match=r"\[\.\.\., 20\]"):
         D.drone_step_without_progress(obs, action)
+
+
+def test_noisier_demonstrations_stray_further_and_keep_the_experts_clean_command_as_label():
+    """``task.actuation_noise_rpm``: the expert executes noisier RPMs, the recorded action is still its command."""
+    from ccil_rl.data.demos import collect_demonstrations
+    from ccil_rl.domains.drone import drone_variant
+    from ccil_rl.experts.drone import RELEASE_ACTUATION_NOISE_RPM
+
+    release, noisy = get_task("drone_hover"), drone_variant("drone_hover", actuation_noise_rpm=100.0)
+    assert drone_variant("drone_hover").make_expert.args == (RELEASE_ACTUATION_NOISE_RPM,)
+    spread = {}
+    for name, task in (("release", release), ("noisy", noisy)):
+        demos = collect_demonstrations(task.make_env(3, 0), task.make_expert(), 3, 800)
+        velocity = demos["observation"].reshape(3, 800, -1)[:, 400:, D.VEL]  # after the reset transient
+        spread[name] = float(velocity.std(0).mean())  # across episodes, step by step
+        targets = task.make_env(3, 0).reset()["target"]  # the first step's target is the start's
+        first = demos["observation"][::800]
+        expected = make_drone_expert()(TensorDict({"observation": first, "target": targets}, [3]))["action"]
+        torch.testing.assert_close(demos["action"][::800], expected)  # labelled with the clean command
+    assert spread["noisy"] > 3 * spread["release"]

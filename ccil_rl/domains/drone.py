@@ -61,7 +61,7 @@ def tracking_success(rollout: TensorDictBase, *, tolerance: float, gate: bool) -
 
 
 def _drone_task(name: str, course: str, tolerance: float, num_demos: int, description: str,
-                observe_progress: bool = True) -> TaskSpec:
+                observe_progress: bool = True, actuation_noise_rpm: float = RELEASE_ACTUATION_NOISE_RPM) -> TaskSpec:
     def make_env(num_envs: int = 1, seed: int = 0) -> EnvBase:
         return drone.make_drone_env(course, num_envs, seed, observe_progress=observe_progress)
 
@@ -69,7 +69,7 @@ def _drone_task(name: str, course: str, tolerance: float, num_demos: int, descri
         name=name,
         make_env=make_env,
         make_blocked_env=replayed_blocks(make_env),
-        make_expert=partial(make_drone_expert, RELEASE_ACTUATION_NOISE_RPM),
+        make_expert=partial(make_drone_expert, actuation_noise_rpm),
         num_demos=num_demos,
         horizon=drone.EPISODE_STEPS,
         obs_dim=drone.OBS_DIM if observe_progress else drone.OBS_DIM_WITHOUT_PROGRESS,
@@ -81,7 +81,9 @@ def _drone_task(name: str, course: str, tolerance: float, num_demos: int, descri
         kick_velocity=(10, 11, 12),  # linear velocity
         divergence_reward=DIVERGENCE_REWARD,
         description=description + ("" if observe_progress else "; the observation leaves out the episode progress "
-                                   "τ (20 values, as in the release)"),
+                                   "τ (20 values, as in the release)")
+        + ("" if actuation_noise_rpm == RELEASE_ACTUATION_NOISE_RPM else
+           f"; demonstrations executed with {actuation_noise_rpm:g} RPM actuation noise"),
     )
 
 
@@ -94,7 +96,10 @@ _COURSES = {
 TASKS: dict[str, TaskSpec] = {name: _drone_task(name, *course) for name, course in _COURSES.items()}
 
 
-def without_progress(name: str) -> TaskSpec:
-    """Drone task ``name`` with the release's 20-value observation: the episode progress τ left out
-    (``task.observe_progress=false``), so a policy cannot play a schedule from the clock."""
-    return _drone_task(name, *_COURSES[name], observe_progress=False)
+def drone_variant(name: str, *, observe_progress: bool = True, actuation_noise_rpm: float | None = None) -> TaskSpec:
+    """Drone task ``name`` with the release's 20-value observation where ``observe_progress`` is False (the episode
+    progress τ left out, so a policy cannot play a schedule from the clock: ``task.observe_progress=false``), and
+    its expert executing with ``actuation_noise_rpm`` of Gaussian RPM noise instead of the release's 0.1
+    (``task.actuation_noise_rpm``: demonstrations that stray further, labelled with the expert's clean command)."""
+    noise = RELEASE_ACTUATION_NOISE_RPM if actuation_noise_rpm is None else float(actuation_noise_rpm)
+    return _drone_task(name, *_COURSES[name], observe_progress=observe_progress, actuation_noise_rpm=noise)

@@ -27,11 +27,14 @@ def make_task(cfg: DictConfig) -> TaskSpec:
         given = [f for f in GYM_FIELDS if task.get(f) not in (None, {})]
         if given:
             raise ConfigError(f"task.{given[0]}: only read with task=gym; task '{task.name}' has its own env")
-        if not task.get("observe_progress", True):  # .get: absent from older configs
+        observe_progress, noise = task.get("observe_progress", True), task.get("actuation_noise_rpm")  # .get: older configs
+        if not observe_progress or noise is not None:
             if task.name not in drone.TASKS:
-                raise ConfigError(f"task.observe_progress: only the drone tasks ({', '.join(drone.TASKS)}) observe "
-                                  f"an episode progress to leave out, not '{task.name}'")
-            return drone.without_progress(task.name)
+                field, what = (("observe_progress", "observe an episode progress to leave out") if not observe_progress
+                               else ("actuation_noise_rpm", "have an actuation noise"))
+                raise ConfigError(f"task.{field}: only the drone tasks ({', '.join(drone.TASKS)}) {what}, "
+                                  f"not '{task.name}'")
+            return drone.drone_variant(task.name, observe_progress=observe_progress, actuation_noise_rpm=noise)
         return get_task(task.name)
     make, label, field = _env_source(cfg)
     return gym_task(make, label=label, field=field, success_key=task.success_key,
