@@ -28,8 +28,13 @@ def load_runs(folder: Path) -> list[dict]:
         seeds = [json.loads((path.parent / f"seed{s}.json").read_text()) for s in results["seeds"]]
         task = results["config"]["task"]
         runs.append({"name": path.parent.name, "results": results, "seeds": seeds, "task": results["task"],
-                     "demos": results["demonstrations"]["episodes"], "tau": task.get("observe_progress", True)})
-    return sorted(runs, key=lambda r: (r["task"], not r["tau"], r["demos"]))
+                     "demos": results["demonstrations"]["episodes"], "tau": task.get("observe_progress", True),
+                     "noise": task.get("actuation_noise_rpm")})
+    return sorted(runs, key=lambda r: (r["task"], r["noise"] or 0.0, not r["tau"], r["demos"]))
+
+
+def noise_label(noise: float | None) -> str:
+    return "0.1 (release)" if noise is None else f"{noise:g}"
 
 
 def scores(run: dict, method: str) -> dict:
@@ -53,18 +58,22 @@ def table(folder: Path, runs: list[dict]) -> str:
                if study.get("plan") else []),
              "Success, median return and diverged share (mean squared tracking error above 10 m²) are pooled over "
              "every evaluation episode of the run's seeds; the mean return is the mean of the seeds' means.", "",
-             "| task | τ observed | demonstrations | method | seeds | success | per-seed success | median return | "
-             "diverged | mean return | minutes |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| task | τ observed | execution noise (RPM) | demonstrations | method | seeds | success | per-seed success | "
+             "median return | diverged | mean return | minutes |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for run in runs:
         minutes = run["results"]["timings_s"].get("seeds_total", run["results"]["timings_s"]["total"]) / 60
         for method in ["expert", *registered(run["results"]["methods"])]:
             s = scores(run, method)
             per_seed = " / ".join(pct(x) for x in s["per_seed_success"])
-            lines.append(f"| {run['task']} | {'yes' if run['tau'] else 'no'} | {run['demos']} | {NAMES[method]} | "
+            lines.append(f"| {run['task']} | {'yes' if run['tau'] else 'no'} | {noise_label(run['noise'])} | "
+                         f"{run['demos']} | {NAMES[method]} | "
                          f"{len(run['seeds'])} | {pct(s['success_rate'])} | {per_seed} | {s['return_median']:.4g} | "
                          f"{pct(s['diverged_fraction'])} | {s['return_mean']:.4g} | "
                          f"{minutes:.0f} |")
-    lines += ["", "![success against demonstrations](success.png)", *gains_lines(folder)]
+    other = study.get("code_by_run", {})
+    lines += [*(["", "Runs from another code version: " + ", ".join(f"`{name}` (`{code}`)" for name, code in other.items())
+                 + "."] if other else []),
+              "", "![success against demonstrations](success.png)", *gains_lines(folder)]
     return "\n".join(lines) + "\n"
 
 
@@ -98,13 +107,16 @@ def plot(runs: list[dict], path: Path) -> None:
         mine = [r for r in runs if r["task"] == task]
         methods = sorted({m for r in mine for m in r["results"]["methods"]}, key=list(NAMES).index)
         for i, method in enumerate(methods):
-            for tau, style in ((True, "-"), (False, "--")):
-                points = [(r["demos"], scores(r, method)) for r in mine if r["tau"] == tau and method in r["results"]["methods"]]
+            variants = sorted({(r["tau"], r["noise"]) for r in mine}, key=lambda v: (not v[0], v[1] or 0.0))
+            for j, (tau, noise) in enumerate(variants):
+                points = [(r["demos"], scores(r, method)) for r in mine
+                          if (r["tau"], r["noise"]) == (tau, noise) and method in r["results"]["methods"]]
                 if not points:
                     continue
                 xs = [d for d, _ in points]
-                ax.plot(xs, [s["success_rate"] for _, s in points], style, marker="o", color=f"C{i}",
-                        label=f"{NAMES[method]}, τ {'observed' if tau else 'left out'}")
+                ax.plot(xs, [s["success_rate"] for _, s in points], ("-", "--", ":", "-.")[j % 4], marker="o",
+                        color=f"C{i + 2 * j}", label=f"{NAMES[method]}, τ {'observed' if tau else 'left out'}, "
+                                                    f"noise {noise_label(noise)} RPM")
                 for d, s in points:
                     ax.scatter([d] * len(s["per_seed_success"]), s["per_seed_success"], color=f"C{i}", s=8, alpha=0.4)
         ax.set_xscale("log")
