@@ -83,19 +83,21 @@ def gains_lines(folder: Path) -> list[str]:
     path = folder / "feedback_gains.json"
     if not path.exists():
         return []
-    records = sorted(json.loads(path.read_text()), key=lambda r: (r["task"], not r["observe_progress"], r["demonstrations"]))
+    records = sorted(json.loads(path.read_text()), key=lambda r: (r["task"], r.get("actuation_noise_rpm") or 0.0,
+                                                                  not r["observe_progress"], r["demonstrations"]))
     groups = list(records[0]["gains"]["expert"])
     lines = ["", "## Feedback gains", "", "How much each policy's action moves with each input, ÷ the PID expert's, at the "
              f"expert's own states (`python scripts/drone_feedback_gains.py RUN_DIR... --out {path}`; mean over seeds; "
              "1: the expert's gain, 0: the input ignored).", "",
-             f"| task | τ observed | demonstrations | method | {' | '.join(groups)} |", "|---|---|---|---|" + "---|" * len(groups)]
+             f"| task | τ observed | execution noise (RPM) | demonstrations | method | {' | '.join(groups)} |",
+             "|---|---|---|---|---|" + "---|" * len(groups)]
     for r in records:
         methods = sorted({key.split(" seed ")[0] for key in r["ratio_to_expert"]})
         for method in methods:
             rows = [v for k, v in r["ratio_to_expert"].items() if k.split(" seed ")[0] == method]
             cells = " | ".join(f"{sum(row[g] for row in rows) / len(rows):.3g}" for g in groups)
-            lines.append(f"| {r['task']} | {'yes' if r['observe_progress'] else 'no'} | {r['demonstrations']} | "
-                         f"{NAMES[method]} | {cells} |")
+            lines.append(f"| {r['task']} | {'yes' if r['observe_progress'] else 'no'} | "
+                         f"{noise_label(r.get('actuation_noise_rpm'))} | {r['demonstrations']} | {NAMES[method]} | {cells} |")
     return lines
 
 

@@ -59,7 +59,8 @@ def measure(run_dir: Path, episodes: int, stride: int) -> dict:
     ratios = {key: {name: value / figures["expert"][name] for name, value in row.items()}
               for key, row in figures.items() if key != "expert"}
     return {"run": run_dir.name, "task": task.name, "demonstrations": int(demos["episode"].unique().numel()),
-            "observe_progress": bool(cfg.task.get("observe_progress", True)), "states": int(states.shape[0]),
+            "observe_progress": bool(cfg.task.get("observe_progress", True)),
+            "actuation_noise_rpm": cfg.task.get("actuation_noise_rpm"), "states": int(states.shape[0]),
             "gains": figures, "ratio_to_expert": ratios}
 
 
