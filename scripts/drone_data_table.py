@@ -102,9 +102,10 @@ def gains_lines(folder: Path) -> list[str]:
 
 
 def plot(runs: list[dict], path: Path) -> None:
-    """Success rate against demonstrations per task: one line per method and observation (dashed: τ left out)."""
+    """Success rate against demonstrations per task: one line per method, observation and execution noise, the
+    seeds' own rates as dots."""
     tasks = sorted({r["task"] for r in runs})
-    fig, axes = plt.subplots(1, len(tasks), figsize=(4.6 * len(tasks), 3.6), squeeze=False)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(7.0 * len(tasks), 3.8), squeeze=False)
     for ax, task in zip(axes[0], tasks):
         mine = [r for r in runs if r["task"] == task]
         methods = sorted({m for r in mine for m in r["results"]["methods"]}, key=list(NAMES).index)
@@ -115,18 +116,18 @@ def plot(runs: list[dict], path: Path) -> None:
                           if (r["tau"], r["noise"]) == (tau, noise) and method in r["results"]["methods"]]
                 if not points:
                     continue
-                xs = [d for d, _ in points]
+                xs, color = [d for d, _ in points], f"C{(i * len(variants) + j) % 10}"
                 ax.plot(xs, [s["success_rate"] for _, s in points], ("-", "--", ":", "-.")[j % 4], marker="o",
-                        color=f"C{i + 2 * j}", label=f"{NAMES[method]}, τ {'observed' if tau else 'left out'}, "
-                                                    f"noise {noise_label(noise)} RPM")
+                        color=color, label=f"{NAMES[method]}, τ {'observed' if tau else 'left out'}, "
+                                           f"noise {noise_label(noise)} RPM")
                 for d, s in points:
-                    ax.scatter([d] * len(s["per_seed_success"]), s["per_seed_success"], color=f"C{i}", s=8, alpha=0.4)
+                    ax.scatter([d] * len(s["per_seed_success"]), s["per_seed_success"], color=color, s=10, alpha=0.5)
         ax.set_xscale("log")
         ax.set_ylim(-0.05, 1.05)
         ax.set_xlabel("demonstrations")
         ax.set_ylabel("success rate")
         ax.set_title(f"{task} (expert: 100%)", fontsize=10)
-        ax.legend(fontsize=7, loc="best")
+        ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
     save_figure(fig, path)
 
 
