@@ -14,10 +14,9 @@ import json
 import sys
 from pathlib import Path
 
-from ccil_rl.bounded_scores import bounded_scores
+from ccil_rl.report.bounded import method_scores
 from ccil_rl.report.names import NAMES, pct, registered
 from ccil_rl.report.plots import plt, save_figure
-from ccil_rl.tasks import TASKS
 
 
 def load_runs(folder: Path) -> list[dict]:
@@ -38,12 +37,10 @@ def noise_label(noise: float | None) -> str:
 
 
 def scores(run: dict, method: str) -> dict:
-    """:func:`~ccil_rl.bounded_scores.bounded_scores` of one method over the run's seeds, plus its mean return and
-    per-seed success rates."""
-    task, results = TASKS[run["task"]], run["results"]
-    steps = task.episode_steps(results["config"]["budget"].get("max_episode_steps"))
+    """The report's bounded scores of one method over the run's seeds, plus its mean return and per-seed success
+    rates."""
+    out = method_scores(run["results"], run["seeds"], method)
     blocks = [s["expert"] if method == "expert" else s["methods"][method] for s in run["seeds"]]
-    out = bounded_scores(blocks, divergence_reward=task.divergence_reward, steps=steps)
     out["return_mean"] = sum(b["return_mean"] for b in blocks) / len(blocks)
     out["per_seed_success"] = [b["success_rate"] for b in blocks]
     return out

@@ -23,6 +23,7 @@ the model-based estimate of how far the label may be off (the IROS follow-up's f
 """
 from __future__ import annotations
 
+from functools import partial
 from typing import Callable
 
 import torch
@@ -138,12 +139,10 @@ class CorrectiveLabeler(TensorDictModuleBase):
         if self.solver == "explicit":
             state = target - self.residual_fn(init, action)
             return state, torch.isfinite(state).all(-1)
+        solve = solve_fixed_point
         if self.solver == "newton":
-            jacobian = None if self.model is None else self.model.state_jacobian
-            state, converged, _ = solve_newton(self.residual_fn, init, action, target, tolerance=self.tolerance,
-                                               max_iterations=self.max_iterations, jacobian=jacobian)
-            return state, converged
-        state, converged, _ = solve_fixed_point(
+            solve = partial(solve_newton, jacobian=None if self.model is None else self.model.state_jacobian)
+        state, converged, _ = solve(
             self.residual_fn, init, action, target, tolerance=self.tolerance, max_iterations=self.max_iterations
         )
         return state, converged

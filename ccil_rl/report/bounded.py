@@ -20,6 +20,16 @@ def _seed_records(directory: Path, name: str, seeds: list[int]) -> list[dict]:
     return [json.loads((directory / "raw" / name / f"seed{seed}.json").read_text()) for seed in seeds]
 
 
+def method_scores(results: Results, records: list[dict], method: str) -> dict:
+    """:func:`~ccil_rl.bounded_scores.bounded_scores` of ``method`` (``"expert"`` or a registered method) over the
+    per-seed ``records`` of ``results``, with the task's divergence threshold and the run's episode length."""
+    task = TASKS[results["task"]]
+    steps = task.episode_steps(results["config"]["budget"].get("max_episode_steps"))
+    evaluations = [s["expert"] if method == "expert" else s["methods"][method] for s in records
+                   if method != "expert" or s.get("expert")]
+    return bounded_scores(evaluations, divergence_reward=task.divergence_reward, steps=steps)
+
+
 def bounded_table(results: dict[str, Results], directory: Path) -> list[str]:
     """One row per results file of a task with a divergence threshold; [] when there is none."""
     lines = []
@@ -28,14 +38,11 @@ def bounded_table(results: dict[str, Results], directory: Path) -> list[str]:
         if task is None or task.divergence_reward is None or not (directory / "raw" / name).is_dir():
             continue
         records = _seed_records(directory, name, r["seeds"])
-        steps = task.episode_steps(r["config"]["budget"].get("max_episode_steps"))
-        blocks = {"expert": [s["expert"] for s in records if s.get("expert")],
-                  **{m: [s["methods"][m] for s in records] for m in registered(r["methods"])}}
         cells = []
-        for method, evaluations in blocks.items():
-            if not evaluations:
+        for method in ["expert", *registered(r["methods"])]:
+            if method == "expert" and not any(s.get("expert") for s in records):
                 continue
-            score = bounded_scores(evaluations, divergence_reward=task.divergence_reward, steps=steps)
+            score = method_scores(r, records, method)
             success = "" if score["success_rate"] is None else f"{pct(score['success_rate'])} success, "
             cells.append(f"{NAMES[method]} {success}median {score['return_median']:.4g}, "
                          f"{pct(score['diverged_fraction'])} diverged")
