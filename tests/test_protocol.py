@@ -12,7 +12,7 @@ import pytest
 from ccil_rl.artifacts import write_json
 from ccil_rl.errors import ConfigError
 from ccil_rl.protocol import check_protocol, record_path, result_settings
-from ccil_rl.protocol.record import DEFAULT_RECORDS
+from ccil_rl.protocol.record import DEFAULT_RECORDS, recorded_settings
 from ccil_rl.protocol.select import compose_config, select
 
 from conftest import REPO_ROOT
@@ -62,6 +62,16 @@ def test_what_a_run_measures_may_differ_from_the_selection(tmp_path):
     cfg = compose_config([*HELD_OUT, f"protocol.records={tmp_path}", "seeds=[100,101]", "budget.eval_episodes=7",
                           "robustness.enabled=true", "eval.seed_offset=20000", "progress=false", "threads=1"])
     assert check_protocol(cfg)["overridden"] is None
+
+
+def test_a_field_added_after_the_record_agrees_at_the_value_that_reproduces_the_earlier_behaviour(tmp_path):
+    path = write_record(tmp_path, *HELD_OUT)
+    document = json.loads(path.read_text())
+    del document["protocol"]["settings"]["labels.max_transitions"]  # as a record written before the field existed
+    write_json(path, document)
+    assert check_protocol(compose_config([*HELD_OUT, f"protocol.records={tmp_path}"]))["overridden"] is None
+    with pytest.raises(ConfigError, match=r"^labels\.max_transitions: 1000 here but None in the recorded choice"):
+        check_protocol(compose_config([*HELD_OUT, f"protocol.records={tmp_path}", "labels.max_transitions=1000"]))
 
 
 @pytest.mark.parametrize("overrides", [
@@ -147,7 +157,7 @@ def test_each_task_config_holds_the_settings_its_record_chose(path):
     if record is None:
         pytest.skip(f"{path.name} holds no protocol selection (a dynamics choice only)")
     cfg = compose_config(record["overrides"])
-    assert result_settings(cfg) == record["settings"], \
+    assert result_settings(cfg) == recorded_settings(record), \
         f"conf/task/{cfg.task.name}.yaml does not hold the winners {record['chosen_overrides']} of {path.name}"
 
 

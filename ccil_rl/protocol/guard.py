@@ -4,7 +4,7 @@ from __future__ import annotations
 from omegaconf import DictConfig
 
 from ccil_rl.errors import ConfigError
-from ccil_rl.protocol.record import ROOT, load_record, record_path, result_settings
+from ccil_rl.protocol.record import ROOT, load_record, record_path, recorded_settings, result_settings
 from ccil_rl.tasks import TASKS
 
 PUBLISHED_BUDGETS = ("paper", "paper_capped")
@@ -33,7 +33,7 @@ def check_protocol(cfg: DictConfig) -> dict | None:
         problem = f"protocol: no selection record for {cfg.task.name} ({shown}); choose its settings on development " \
                   f"seeds first (python -m ccil_rl.protocol.select task={cfg.task.name})"
     else:
-        current, recorded = result_settings(cfg), record["settings"]
+        current, recorded = result_settings(cfg), recorded_settings(record)
         differing = sorted(k for k in set(current) | set(recorded) if current.get(k) != recorded.get(k))
         first = differing[0] if differing else None
         problem = first and (f"{first}: {current.get(first)!r} here but {recorded.get(first)!r} in the recorded "

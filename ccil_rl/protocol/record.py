@@ -14,7 +14,7 @@ DEFAULT_RECORDS = ROOT / "results" / "selection"
 
 # what a run measures rather than what it trains: free to differ between the selection and the held-out run
 MEASUREMENT_FIELDS = ("seeds", "budget.seeds", "budget.eval_episodes", "budget.validation_episodes",
-                      "eval.seed_offset", "robustness", "protocol")
+                      "budget.max_certificate_labels", "eval.seed_offset", "robustness", "protocol")
 
 
 def record_path(cfg: DictConfig) -> Path:
@@ -50,6 +50,21 @@ def result_settings(cfg: DictConfig) -> dict[str, Any]:
         value = OmegaConf.select(cfg, entry.path)
         _flatten(OmegaConf.to_container(value, resolve=True) if OmegaConf.is_config(value) else value, entry.path, flat)
     return flat
+
+
+def recorded_settings(record: dict) -> dict[str, Any]:
+    """The settings a record fixes, completed with the fields added since it was written, each at the value that
+    reproduces the behaviour from before it existed (its ``earlier``), as the config hash treats them."""
+    from ccil_rl.config import Config
+    from ccil_rl.config_fields import CURRENT, walk
+
+    settings = dict(record["settings"])
+    for entry in walk(Config):
+        if entry.is_group or not entry.affects_results or _measured(entry.path) or entry.earlier is CURRENT:
+            continue
+        if entry.path not in settings and not any(k.startswith(entry.path + ".") for k in settings):
+            _flatten(entry.earlier, entry.path, settings)
+    return settings
 
 
 def _measured(path: str) -> bool:
