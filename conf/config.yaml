@@ -5,10 +5,10 @@ defaults:
   - labels: disturbed_action
   - policy: release
   - method: all
+  - protocol: default  # before the task, so that a task's YAML can choose or replace its candidate set
   - task: pendulum_cont
   - data: expert  # after the task, so that data=minari can choose task=gym
   - budget: default
-  - protocol: default
   - override hydra/launcher: parallel  # --multirun jobs in parallel processes; see conf/hydra/launcher for clusters
   - _self_
 

@@ -175,3 +175,13 @@ def test_runs_sharing_a_cache_train_each_dynamics_model_once_and_get_the_same_fi
     assert len(list((tmp_path / "shared").glob("dynamics-*/seed0"))) == 1
     assert second["dynamics"] == first["dynamics"] == alone["dynamics"]
     assert second["methods"] == alone["methods"] and second["labels"] == alone["labels"]
+
+
+@pytest.mark.parametrize("task", ["drone_hover", "drone_circle", "drone_flythrough"])
+def test_a_task_config_can_declare_its_own_candidate_set(task):
+    from ccil_rl.protocol import axes_from_config
+
+    axes = axes_from_config(compose_config([f"task={task}"]).protocol.candidates)
+    assert [a.name for a in axes] == ["demonstrations", "policy", "scaler", "noisebc", "labels"]
+    assert [a.name for a in axes_from_config(compose_config(["task=hopper"]).protocol.candidates)] == \
+        ["policy", "noisebc", "labels"]

@@ -8,6 +8,7 @@
 defaults:
   - override /dynamics: slack
   - override /labels: backtrack
+  - override /protocol: drone
 
 task:
   name: drone_hover
