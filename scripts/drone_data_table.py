@@ -28,8 +28,14 @@ def load_runs(folder: Path) -> list[dict]:
         task = results["config"]["task"]
         runs.append({"name": path.parent.name, "results": results, "seeds": seeds, "task": results["task"],
                      "demos": results["demonstrations"]["episodes"], "tau": task.get("observe_progress", True),
-                     "noise": task.get("actuation_noise_rpm")})
+                     "noise": task.get("actuation_noise_rpm"),
+                     "known_dynamics": results["config"]["labels"].get("dynamics") == "true"})
     return sorted(runs, key=lambda r: (r["task"], r["noise"] or 0.0, not r["tau"], r["demos"]))
+
+
+def method_label(run: dict, method: str) -> str:
+    """The method's display name, CCIL saying when its labels came from the true dynamics."""
+    return f"{NAMES[method]} (known dynamics)" if method == "ccil" and run["known_dynamics"] else NAMES[method]
 
 
 def noise_label(noise: float | None) -> str:
@@ -63,7 +69,7 @@ def table(folder: Path, runs: list[dict]) -> str:
             s = scores(run, method)
             per_seed = " / ".join(pct(x) for x in s["per_seed_success"])
             lines.append(f"| {run['task']} | {'yes' if run['tau'] else 'no'} | {noise_label(run['noise'])} | "
-                         f"{run['demos']} | {NAMES[method]} | "
+                         f"{run['demos']} | {method_label(run, method)} | "
                          f"{len(run['seeds'])} | {pct(s['success_rate'])} | {per_seed} | {s['return_median']:.4g} | "
                          f"{pct(s['diverged_fraction'])} | {s['return_mean']:.4g} | "
                          f"{minutes:.0f} |")
@@ -105,17 +111,19 @@ def plot(runs: list[dict], path: Path) -> None:
     fig, axes = plt.subplots(1, len(tasks), figsize=(7.0 * len(tasks), 3.8), squeeze=False)
     for ax, task in zip(axes[0], tasks):
         mine = [r for r in runs if r["task"] == task]
-        methods = sorted({m for r in mine for m in r["results"]["methods"]}, key=list(NAMES).index)
-        for i, method in enumerate(methods):
+        methods = sorted({(m, r["known_dynamics"] and m == "ccil") for r in mine for m in r["results"]["methods"]},
+                         key=lambda m: (list(NAMES).index(m[0]), m[1]))
+        for i, (method, known) in enumerate(methods):
             variants = sorted({(r["tau"], r["noise"]) for r in mine}, key=lambda v: (not v[0], v[1] or 0.0))
             for j, (tau, noise) in enumerate(variants):
                 points = [(r["demos"], scores(r, method)) for r in mine
-                          if (r["tau"], r["noise"]) == (tau, noise) and method in r["results"]["methods"]]
+                          if (r["tau"], r["noise"]) == (tau, noise) and method in r["results"]["methods"]
+                          and (r["known_dynamics"] and method == "ccil") == known]
                 if not points:
                     continue
                 xs, color = [d for d, _ in points], f"C{(i * len(variants) + j) % 10}"
                 ax.plot(xs, [s["success_rate"] for _, s in points], ("-", "--", ":", "-.")[j % 4], marker="o",
-                        color=color, label=f"{NAMES[method]}, τ {'observed' if tau else 'left out'}, "
+                        color=color, label=f"{NAMES[method]}{' (known dynamics)' if known else ''}, τ {'observed' if tau else 'left out'}, "
                                            f"noise {noise_label(noise)} RPM")
                 for d, s in points:
                     ax.scatter([d] * len(s["per_seed_success"]), s["per_seed_success"], color=color, s=10, alpha=0.5)
