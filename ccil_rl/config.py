@@ -21,7 +21,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
 from ccil_rl.config_fields import (
-    at_least, group, interval, non_empty_list, non_negative, one_of, optional, positive, setting, walk,
+    Rule, at_least, group, interval, non_empty_list, non_negative, one_of, optional, positive, setting, walk,
 )
 from ccil_rl.errors import check
 from ccil_rl.methods import METHOD_NAMES
@@ -249,6 +249,11 @@ class ProtocolConfig:
                                    "are marked as overridden")
     candidates: list[Any] = setting([], "the declared candidate set: axes {name, judge, options} decided in order "
                                     "(conf/protocol/default.yaml; docs/protocol.md)")
+    varied: list[str] = setting([], "fields a study varies on purpose against the record (a data-efficiency curve "
+                                "sets [task.demos]): a held-out run may differ from the record in them, and its mark "
+                                "lists them", Rule("config field paths, e.g. [task.demos]",
+                                                   lambda v: all(path in field_paths() for path in v),
+                                                   ["task.no_such_field"]))
 
 
 @dataclass
@@ -313,6 +318,11 @@ def config_from_record(config: Any) -> DictConfig:
     cfg = OmegaConf.merge(OmegaConf.structured(Config), container)
     cfg.dynamics.continuity = continuity_node(make_continuity(cfg.dynamics.continuity))
     return cfg
+
+
+def field_paths() -> set[str]:
+    """The dotted path of every field of the schema."""
+    return {entry.path for entry in walk(Config)}
 
 
 def validate_config(cfg: Any) -> None:

@@ -38,6 +38,7 @@ class CurvePoint(TypedDict):
     methods: dict[str, MethodSeeds]
     compute_s: dict[str, float]  # the seeds' stage seconds and their sum seeds_total (reused seeds included)
     environment: Environment  # the machine and versions the seconds were measured on
+    protocol: dict[str, Any] | None  # held-out seeds: the selection record the settings came from (run's mark)
 
 
 class Curve(TypedDict):

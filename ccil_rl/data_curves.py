@@ -68,8 +68,12 @@ def parse_arguments(argv: Sequence[str]) -> tuple[list[int], str | None, str | N
 
 
 def compose_points(overrides: list[str], counts: list[int]) -> dict[int, DictConfig]:
-    """The validated config of every count: the overrides with ``task.demos=<n>``."""
-    configs = {n: compose_config([*overrides, f"task.demos={n}"]) for n in counts}
+    """The validated config of every count: the overrides with ``task.demos=<n>``, and ``task.demos`` the field the
+    curve varies against the task's selection record (``protocol.varied``), so held-out seeds run the recorded
+    settings at every count."""
+    varied = [] if any(o.split("=", 1)[0].lstrip("+~") == "protocol.varied" for o in overrides) else \
+        ["protocol.varied=[task.demos]"]
+    configs = {n: compose_config([*overrides, *varied, f"task.demos={n}"]) for n in counts}
     for cfg in configs.values():
         validate_config(cfg)
     return configs
@@ -115,6 +119,7 @@ def curve_point(n: int, run_dir: Path, results: dict) -> CurvePoint:
         "expert": results["expert"],
         "methods": {m: {"per_seed": row["per_seed"]} for m, row in results["methods"].items()},
         "compute_s": {k: v for k, v in results["timings_s"].items() if k not in RUN_CLOCK},
+        "protocol": results.get("protocol"),
         "environment": results["environment"],
     }
 

@@ -79,6 +79,24 @@ def test_the_report_draws_the_curves_and_writes_their_section_only_when_curves_e
     assert "![data-efficiency curves](results/curves.png)" in section
 
 
+def test_a_held_out_curve_runs_the_recorded_settings_at_every_count_and_marks_the_count_as_varied(tmp_path):
+    from ccil_rl.artifacts import write_json
+    from ccil_rl.config import compose_config
+    from ccil_rl.protocol import record_path, result_settings
+
+    held_out = [*(o for o in TINY if not o.startswith(("budget=", "seeds="))), "budget=paper", "seeds=[100]",
+                f"protocol.records={tmp_path / 'records'}"]
+    cfg = compose_config(held_out)
+    write_json(record_path(cfg), {"protocol": {"settings": result_settings(cfg), "chosen_overrides": []}})
+    argv = [*held_out, "demos=[1,2]", f"dir={tmp_path / 'runs'}", f"out={tmp_path / 'curve.json'}"]
+    assert data_curves.main(argv) == 0
+    marks = [point["protocol"] for point in json.loads((tmp_path / "curve.json").read_text())["points"]]
+    assert [m["overridden"] for m in marks] == [None, None]
+    assert all(m["varied"] == ["task.demos"] for m in marks if cfg.task.demos not in (1, 2))
+    # any other difference from the record still stops the curve before anything trains
+    assert data_curves.main([*argv, "policy.lr=0.5"]) == 2
+
+
 def _hand_made(differences: dict[str, dict[int, list[float]]]) -> Curve:
     """A curve whose CCIL − baseline per-seed returns are ``differences[baseline][count]`` (BC and NoiseBC at 0;
     random 0 and expert 100, so a return of 10 is a normalised 0.1)."""
@@ -93,7 +111,7 @@ def _hand_made(differences: dict[str, dict[int, list[float]]]) -> Curve:
                "expert": {"return_mean": 100.0, "success_rate": None, "source": "evaluation"},
                "methods": {"bc": rows([0.0] * len(seeds)), "noisebc": rows([0.0] * len(seeds)),
                            "ccil": rows(differences["bc"][n])},
-               "compute_s": {"seeds_total": 1.0}, "environment": {}} for n in counts]
+               "compute_s": {"seeds_total": 1.0}, "environment": {}, "protocol": None} for n in counts]
     for point in points:  # CCIL − NoiseBC as given: NoiseBC = CCIL − difference
         ccil = [r["return_mean"] for r in point["methods"]["ccil"]["per_seed"]]
         point["methods"]["noisebc"] = rows([c - d for c, d in zip(ccil, differences["noisebc"][point["demos"]])])

@@ -19,7 +19,8 @@ def held_out(cfg: DictConfig) -> bool:
 
 
 def check_protocol(cfg: DictConfig) -> dict | None:
-    """None for a development run; for a held-out run the mark its results carry (``record``, ``overridden``).
+    """None for a development run; for a held-out run the mark its results carry (``record``, ``overridden``, and
+    ``varied``: the fields of ``protocol.varied`` in which it differs from the record).
 
     Raises a one-line :class:`ConfigError` naming the first differing field (or the missing record) unless
     ``protocol.allow_override`` is set, in which case the differing fields are listed in the mark."""
@@ -28,6 +29,7 @@ def check_protocol(cfg: DictConfig) -> dict | None:
     path = record_path(cfg)
     shown = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
     record = load_record(cfg)
+    varied: list[str] = []
     if record is None:
         differing = ["protocol.record"]
         problem = f"protocol: no selection record for {cfg.task.name} ({shown}); choose its settings on development " \
@@ -35,9 +37,12 @@ def check_protocol(cfg: DictConfig) -> dict | None:
     else:
         current, recorded = result_settings(cfg), recorded_settings(record)
         differing = sorted(k for k in set(current) | set(recorded) if current.get(k) != recorded.get(k))
+        varied = [k for k in differing if k in cfg.protocol.varied]
+        differing = [k for k in differing if k not in varied]
         first = differing[0] if differing else None
         problem = first and (f"{first}: {current.get(first)!r} here but {recorded.get(first)!r} in the recorded "
                              f"choice for {cfg.task.name} ({shown}); the held-out seeds run the recorded settings only")
     if differing and not cfg.protocol.allow_override:
         raise ConfigError(f"{problem} (protocol.allow_override=true runs it anyway, marked as overridden)")
-    return {"record": str(shown), "overridden": differing or None}
+    mark = {"record": str(shown), "overridden": differing or None}
+    return {**mark, "varied": varied} if varied else mark
