@@ -29,13 +29,19 @@ def load_runs(folder: Path) -> list[dict]:
         runs.append({"name": path.parent.name, "results": results, "seeds": seeds, "task": results["task"],
                      "demos": results["demonstrations"]["episodes"], "tau": task.get("observe_progress", True),
                      "noise": task.get("actuation_noise_rpm"),
-                     "known_dynamics": results["config"]["labels"].get("dynamics") == "true"})
+                     "known_dynamics": results["config"]["labels"].get("dynamics") == "true",
+                     "label_mode": LABEL_MODES[results["config"]["labels"]["mode"]]})
     return sorted(runs, key=lambda r: (r["task"], r["noise"] or 0.0, not r["tau"], r["demos"]))
 
 
+LABEL_MODES = {"backtrack": "BackTrack", "disturbed_action": "DisturbedAction"}
+
+
 def method_label(run: dict, method: str) -> str:
-    """The method's display name, CCIL saying when its labels came from the true dynamics."""
-    return f"{NAMES[method]} (known dynamics)" if method == "ccil" and run["known_dynamics"] else NAMES[method]
+    """The method's display name, CCIL with its label type and, where they came from it, the true dynamics."""
+    if method != "ccil":
+        return NAMES[method]
+    return f"{NAMES[method]} ({'known dynamics, ' if run['known_dynamics'] else ''}{run['label_mode']})"
 
 
 def noise_label(noise: float | None) -> str:
