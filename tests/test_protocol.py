@@ -132,6 +132,20 @@ def test_a_candidate_that_composes_to_an_earlier_one_is_not_run_again(tmp_path):
     assert len(labels["candidates"]) == 3 and sum(c.get("same_as") is not None for c in labels["candidates"]) == 1
 
 
+def test_an_option_that_composes_to_an_earlier_axis_winner_reuses_its_run(tmp_path):
+    axes = ("protocol.candidates=[{name:policy,judge:bc,options:[['policy=release'],['policy=mlp64']]},"
+            "{name:scaler,judge:bc,options:[[],['policy.obs_std_eps=1e-3']]},"
+            "{name:noisebc,judge:noisebc,options:[[]]}]")
+    seen: list = []
+    record = select(["task=pendulum_cont", "budget=smoke", axes], tmp_path, say=lambda m: None,
+                    execute=_canned({}, seen))
+    policy, scaler, noisebc = record["axes"]
+    assert len(seen) == 4  # the scaler's first option is the policy axis' winner; NoiseBC is another judge
+    assert scaler["candidates"][0]["same_as"] == "policy/0"
+    assert scaler["candidates"][0]["per_seed"] == policy["candidates"][0]["per_seed"]
+    assert noisebc["candidates"][0]["same_as"] is None
+
+
 def test_a_real_selection_writes_a_record_that_the_held_out_guard_accepts(tmp_path):
     axes = "protocol.candidates=[{name:noise,judge:noisebc,options:[['noisebc.sigma=0.01'],['noisebc.sigma=0.1']]}]"
     records = tmp_path / "records"

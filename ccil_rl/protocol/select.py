@@ -3,7 +3,9 @@
 The axes of ``protocol.candidates`` are decided in order. Each option of an axis runs as an ordinary pipeline
 run (its own directory under ``--runs``, so a killed selection resumes) on ``protocol.development_seeds`` with
 evaluation episodes from ``protocol.development_seed_offset``, training only the axis' judge, with the winners of
-the earlier axes fixed; the option of highest mean development return wins (the first listed on a tie). The runs
+the earlier axes fixed; the option of highest mean development return wins (the first listed on a tie). An option
+that composes to a run already made for the same judge (the task's own label type; an earlier axis' winner, as
+the scaler axis' first option) reuses that run's figures, its record saying which (``same_as``: "axis/index"). The runs
 share one ``shared_cache``: the demonstrations are collected once and each seed's dynamics model is trained once
 for every labels candidate. The record goes to ``results/selection/<task>[-<data>].json`` under ``protocol``
 (other keys of an existing record, e.g. the D.3 dynamics choice, are kept); the winners' settings then go into
@@ -12,6 +14,7 @@ the task's YAML, which a test checks against the record.
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import statistics
 import sys
@@ -48,19 +51,21 @@ def select(overrides: list[str], runs: Path, say: Callable[[str], None] = print,
     development = development_overrides(base, runs / "shared")
     fixed: list[str] = []
     decided = []
+    already_run: dict[str, tuple[str, dict]] = {}  # (judge, settings) of every run so far -> its run and scores
     for axis in axes:
-        scores, settings = [], []
+        scores = []
         for index, option in enumerate(axis.options):
             cfg = compose_config([*overrides, *fixed, *option, *development, f"methods=[{axis.judge}]"])
-            settings.append(result_settings(cfg))
-            same_as = settings.index(settings[-1])
-            if same_as < index:  # composes to an option already run (e.g. the task's own label type)
-                scores.append({**scores[same_as], "option": list(option), "same_as": same_as})
+            key = json.dumps([axis.judge, result_settings(cfg)], sort_keys=True)
+            if key in already_run:  # composes to a run already made (the task's own label type, an earlier winner)
+                same_as, earlier = already_run[key]
+                scores.append({**earlier, "option": list(option), "same_as": same_as})
                 continue
             say(f"{axis.name} {index + 1}/{len(axis.options)}: {' '.join(option) or '(as configured)'}")
             per_seed = development_return(execute(cfg, runs / axis.name / str(index)), axis.judge)
             scores.append({"option": list(option), "per_seed": per_seed, "mean": statistics.fmean(per_seed),
                            "std": statistics.stdev(per_seed) if len(per_seed) > 1 else 0.0, "same_as": None})
+            already_run[key] = (f"{axis.name}/{index}", scores[-1])
         best = max(range(len(scores)), key=lambda i: (scores[i]["mean"], -i))
         fixed += list(axis.options[best])
         decided.append({"axis": axis.name, "judge": axis.judge, "candidates": scores, "winner": best})
