@@ -66,6 +66,8 @@ def select(overrides: list[str], runs: Path, say: Callable[[str], None] = print,
             scores.append({"option": list(option), "per_seed": per_seed, "mean": statistics.fmean(per_seed),
                            "std": statistics.stdev(per_seed) if len(per_seed) > 1 else 0.0, "same_as": None})
             already_run[key] = (f"{axis.name}/{index}", scores[-1])
+            say(f"{axis.name} {index + 1}/{len(axis.options)}: mean development return {scores[-1]['mean']:.4g} "
+                f"(per seed {', '.join(f'{r:.4g}' for r in per_seed)})")
         best = max(range(len(scores)), key=lambda i: (scores[i]["mean"], -i))
         fixed += list(axis.options[best])
         decided.append({"axis": axis.name, "judge": axis.judge, "candidates": scores, "winner": best})
