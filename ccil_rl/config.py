@@ -54,6 +54,9 @@ class TaskConfig:
     actuation_noise_rpm: Optional[float] = setting(None, "drone tasks: std of the Gaussian noise on the RPMs the "
                                                    "expert's demonstrations execute, labelled with its clean command; "
                                                    "null: the release's 0.1", optional(NON_NEGATIVE), earlier=None)
+    mujoco_model: str = setting("v5", "MuJoCo tasks: the model files, gymnasium v5's or 'd4rl', those the paper's D4RL "
+                                "data were recorded with (Walker2d's right foot friction 0.9, not v5's 1.9; "
+                                "data=d4rl_paper sets it)", one_of(("v5", "d4rl")), earlier="v5")
     # task=gym only (conf/task/gym.yaml): the env is read off its own spaces (ccil_rl.run.task)
     env_id: Optional[str] = setting(None, "task=gym: the gymnasium env id (e.g. InvertedDoublePendulum-v5); null: "
                                     "task.entry_point, or the env a data=minari dataset records", earlier=None)

@@ -215,6 +215,8 @@ CASES: dict[str, tuple[str, Callable[[Path], list[str]], str]] = {
     "gym_field_for_registered_task": ("an env id for a registered task", _const("task.env_id=Pendulum-v1"), "task.env_id"),
     "actuation_noise_off_the_drones": ("task.actuation_noise_rpm for a task without an actuation noise",
                                        _const("task.actuation_noise_rpm=100"), "task.actuation_noise_rpm"),
+    "mujoco_model_off_mujoco": ("task.mujoco_model for a task without MuJoCo model files",
+                                _const("task.mujoco_model=d4rl"), "task.mujoco_model"),
     "progress_left_out_off_the_drones": ("task.observe_progress=false for a task without an episode progress",
                                          _const("task.observe_progress=false"), "task.observe_progress"),
     "gym_without_expert": ("data=expert for an env without an expert", _const("task=gym", "task.env_id=Pendulum-v1"),

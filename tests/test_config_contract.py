@@ -89,7 +89,7 @@ def test_the_hash_leaves_out_the_fields_it_always_left_out_and_a_later_field_at_
         "task.max_episode_steps": None, "task.success_key": None, "task.expert": None, "task.true_dynamics": None,
         "data.chunk_episodes": 250,  # every count collected before it fitted in one chunk of 250
         "budget.max_certificate_labels": None, "task.observe_progress": True,
-        "labels.max_transitions": None, "task.actuation_noise_rpm": None}
+        "labels.max_transitions": None, "task.actuation_noise_rpm": None, "task.mujoco_model": "v5"}
 
 
 def test_changing_progress_keeps_the_hash_and_changing_policy_lr_changes_it(default_cfg):
@@ -113,7 +113,8 @@ def test_the_hash_changes_with_a_field_exactly_when_it_affects_results(entry, de
 # configs run again.
 PINNED_HASHES = {
     ("task=pendulum_cont",): "8755fe6c0da30dc5",
-    ("task=hopper", "data=d4rl_paper"): "58889e2316d4a8c7",
+    # data=d4rl_paper sets task.mujoco_model=d4rl (the model files its data were recorded with): a new hash
+    ("task=hopper", "data=d4rl_paper"): "9e9e4ad74006c877",
     ("dynamics=spectral", "dynamics.continuity.cap=1.5"): "db624902c962d4a1",
     ("task=drone_hover", "budget=smoke", "policy.obs_std_eps=1e-3", "progress=false", "seeds=[1,2]"): "b8acf7c0f075a2f3",
 }

@@ -7,17 +7,20 @@ import subprocess
 import sys
 from pathlib import Path
 
+import mujoco
 import pytest
 import torch
 from omegaconf import OmegaConf
 from torchrl.envs.utils import check_env_specs
 
+from ccil_rl.config import compose_config
 from ccil_rl.data.demos import load_demonstrations, validate_demonstrations
 from ccil_rl.datasets import PAPER_DATA, paper_data_path
 from ccil_rl.envs.mujoco import MujocoOracle, make_gym_env, make_mujoco_env
 from ccil_rl.errors import ConfigError, DataError
 from ccil_rl.experts import sac
 from ccil_rl.run.stages import prepare_demonstrations
+from ccil_rl.run.task import make_task
 from ccil_rl.tasks import get_task
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -76,6 +79,33 @@ def test_ant_observation_has_27_values_without_contact_forces():
     assert "leaves out the contact forces" in get_task("ant").description
     oracle = MujocoOracle("ant")
     assert oracle.obs_dim == 27 and oracle.hidden == 2  # the torso's x and y
+
+
+def _foot_frictions(env) -> list[float]:
+    model = env.model if isinstance(env, MujocoOracle) else env.unwrapped.model
+    return [float(model.geom_friction[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)][0])
+            for name in ("foot_geom", "foot_left_geom")]
+
+
+def test_the_paper_data_run_walker2d_on_the_model_they_were_recorded_with():
+    """D4RL's Walker2d data come from gym's v2 model (right foot friction 0.9, left 1.9); v5 sets both to 1.9.
+    data=d4rl_paper chooses the D4RL-era files for the env and the oracle; every other run keeps v5's."""
+    import numpy as np
+
+    assert _foot_frictions(make_gym_env("walker2d")) == [1.9, 1.9]
+    assert _foot_frictions(make_gym_env("walker2d", "d4rl")) == [0.9, 1.9]
+    assert _foot_frictions(MujocoOracle("walker2d", model="d4rl")) == [0.9, 1.9]
+    cfg = compose_config(["task=walker2d", "data=d4rl_paper"])
+    assert cfg.task.mujoco_model == "d4rl" and compose_config(["task=walker2d"]).task.mujoco_model == "v5"
+    task = make_task(cfg)
+    assert _foot_frictions(task.make_env(2, 0).base_env._env.envs[0]) == [0.9, 1.9]
+    env = make_gym_env("walker2d", "d4rl")  # the task's oracle reproduces that model's steps
+    obs, _ = env.reset(seed=3)
+    for step in range(10):
+        action = np.full(6, 0.2 * (-1) ** step, dtype=np.float32)
+        nxt, *_ = env.step(action)
+        np.testing.assert_allclose(task.oracle_dynamics(torch.tensor(obs), torch.tensor(action)).numpy(), nxt, atol=1e-5)
+        obs = nxt
 
 
 def test_ant_expert_trained_with_contact_forces_acts_on_the_27_values():

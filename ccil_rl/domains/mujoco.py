@@ -22,28 +22,34 @@ DESCRIPTION_NOTES = {
 }
 
 
-def _env_factory(task: str):
+def _env_factory(task: str, model: str):
     def make_env(num_envs: int = 1, seed: int = 0) -> EnvBase:
-        return make_mujoco_env(task, num_envs, seed)
+        return make_mujoco_env(task, num_envs, seed, model=model)
 
     return make_env
 
 
-def _oracle_factory(task: str):
+def _oracle_factory(task: str, model: str):
     """The oracle, built on first use (building a MuJoCo env at import time would slow every import)."""
     oracle: list[MujocoOracle] = []
 
     def next_state(observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         if not oracle:
-            oracle.append(MujocoOracle(task))
+            oracle.append(MujocoOracle(task, model=model))
         return oracle[0](observation, action)
 
     return next_state
 
 
-def _mujoco_task(task: str) -> TaskSpec:
+def mujoco_variant(task: str, model: str) -> TaskSpec:
+    """``task`` on the MuJoCo model file ``model`` names (``task.mujoco_model``: ``v5``, or ``d4rl``, the files the
+    paper's D4RL data were recorded with; see :data:`ccil_rl.envs.mujoco.MODELS`), env and oracle alike."""
+    return _mujoco_task(task, model)
+
+
+def _mujoco_task(task: str, model: str = "v5") -> TaskSpec:
     obs_dim, action_dim = DIMS[task]
-    make_env = _env_factory(task)
+    make_env = _env_factory(task, model)
     return TaskSpec(
         name=task,
         make_env=make_env,
@@ -57,9 +63,10 @@ def _mujoco_task(task: str) -> TaskSpec:
         action_high=torch.ones(action_dim),
         success_fn=None,
         true_dynamics=None,
-        oracle_dynamics=_oracle_factory(task),
+        oracle_dynamics=_oracle_factory(task, model),
         kick_velocity="qvel",
-        description=f"{GYM_IDS[task]} locomotion, SAC expert" + DESCRIPTION_NOTES.get(task, ""),
+        description=f"{GYM_IDS[task]} locomotion, SAC expert" + DESCRIPTION_NOTES.get(task, "")
+        + (f"; the {model} model files" if model != "v5" else ""),
     )
 
 

@@ -7,7 +7,8 @@ observations, rewards and termination are formed for all rows at once in numpy, 
 seeding are the sub-envs' own. One batched policy call acts in all rows; TorchRL writes the true terminal
 observation into ``("next", "observation")``.
 Observations are float32 and only ``observation`` is kept (the envs' info entries are dropped). Ant's leaves out
-the contact forces (27 values), as they were in effect in the paper's D4RL data (see :data:`GYM_KWARGS`).
+the contact forces (27 values), as they were in effect in the paper's D4RL data (see :data:`GYM_KWARGS`); with
+``model="d4rl"`` the envs run the model files the D4RL data were recorded with (:data:`MODELS`).
 """
 from __future__ import annotations
 
@@ -33,6 +34,9 @@ GYM_IDS = {
 # by default; in the paper's D4RL data they were all zero (a mujoco-py 2.0 bug), so its Ant observation, and the
 # label threshold ε = 4 measured in it, had 27 effective values: leave them out.
 GYM_KWARGS = {"ant": {"include_cfrc_ext_in_observation": False}}
+# the MuJoCo model files: gymnasium v5's, or those the D4RL data were recorded with (gym's v2 envs). They differ for
+# Walker2d only: v5 gives both feet friction 1.9, the D4RL-era model the right foot 0.9 (the left 1.9).
+MODELS = {"v5": {}, "d4rl": {"walker2d": {"xml_file": "walker2d.xml"}}}
 DIMS = {"hopper": (11, 3), "halfcheetah": (17, 6), "ant": (27, 8), "walker2d": (17, 6)}
 EPISODE_STEPS = 1000
 FULL_PHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
@@ -49,15 +53,19 @@ class DropInfo(gym.Wrapper):
         return self.env.reset(**kwargs)[0], {}
 
 
-def make_gym_env(task: str, **kwargs) -> gym.Env:
-    """The gymnasium env of ``task`` with its :data:`GYM_KWARGS`."""
-    return gym.make(GYM_IDS[task], **GYM_KWARGS.get(task, {}), **kwargs)
+def make_gym_env(task: str, model: str = "v5", **kwargs) -> gym.Env:
+    """The gymnasium env of ``task`` with its :data:`GYM_KWARGS`, on the model file ``model`` names
+    (:data:`MODELS`)."""
+    if model not in MODELS:
+        raise ConfigError(f"task.mujoco_model: '{model}' unknown; known: {', '.join(MODELS)}")
+    return gym.make(GYM_IDS[task], **GYM_KWARGS.get(task, {}), **MODELS[model].get(task, {}), **kwargs)
 
 
 def make_mujoco_env(task: str, num_envs: int = 1, seed: int = 0,
                     vector_env: Callable[[list[Callable[[], gym.Env]]], gym.vector.VectorEnv] = MujocoVectorEnv,
-                    ) -> EnvBase:
-    """``num_envs`` seeded episodes of ``task`` (one of :data:`GYM_IDS`) with the envs' own termination.
+                    model: str = "v5") -> EnvBase:
+    """``num_envs`` seeded episodes of ``task`` (one of :data:`GYM_IDS`, on model file ``model``) with the envs'
+    own termination.
 
     ``vector_env`` batches the sub-envs' constructors; gymnasium's own ``SyncVectorEnv`` in same-step autoreset
     mode gives the same rows, slower (the reference of the tests and the benchmark)."""
@@ -67,7 +75,7 @@ def make_mujoco_env(task: str, num_envs: int = 1, seed: int = 0,
         raise ConfigError(f"num_envs must be >= 1, got {num_envs}")
     from torchrl.envs import GymWrapper
 
-    vector = vector_env([lambda: DropInfo(make_gym_env(task, max_episode_steps=EPISODE_STEPS))
+    vector = vector_env([lambda: DropInfo(make_gym_env(task, model, max_episode_steps=EPISODE_STEPS))
                          for _ in range(num_envs)])
     env = GymWrapper(vector)
     env.set_seed(seed)
@@ -90,12 +98,12 @@ class MujocoOracle:
 
     VELOCITY_CLIP = {"hopper": 10.0, "walker2d": 10.0}
 
-    def __init__(self, task: str, threads: int = 1) -> None:
+    def __init__(self, task: str, threads: int = 1, model: str = "v5") -> None:
         if task not in GYM_IDS:
             raise ConfigError(f"mujoco task '{task}' unknown; known: {', '.join(GYM_IDS)}")
         if threads < 1:
             raise ConfigError(f"threads must be >= 1, got {threads}")
-        env = make_gym_env(task).unwrapped
+        env = make_gym_env(task, model).unwrapped
         structure = env.observation_structure
         if structure.get("cfrc_ext", 0):
             raise ConfigError(f"the {task} oracle cannot form contact forces: keep include_cfrc_ext_in_observation=False")

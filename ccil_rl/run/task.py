@@ -8,7 +8,8 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
 
 from ccil_rl.data.loaders import minari_env_spec
-from ccil_rl.domains import drone
+from ccil_rl.datasets import paper_data_path
+from ccil_rl.domains import drone, mujoco
 from ccil_rl.domains.gym import NAME as GYM, gym_task
 from ccil_rl.entry_points import load_entry_point, one_line
 from ccil_rl.envs.gym import EnvMaker, env_maker
@@ -35,6 +36,14 @@ def make_task(cfg: DictConfig) -> TaskSpec:
                 raise ConfigError(f"task.{field}: only the drone tasks ({', '.join(drone.TASKS)}) {what}, "
                                   f"not '{task.name}'")
             return drone.drone_variant(task.name, observe_progress=observe_progress, actuation_noise_rpm=noise)
+        model = task.get("mujoco_model", "v5")  # .get: older configs
+        if model != "v5":
+            if cfg.data.source == "d4rl_paper":
+                paper_data_path(task.name)  # the paper's data ship for some MuJoCo tasks only: say so first
+            if task.name not in mujoco.TASKS:
+                raise ConfigError(f"task.mujoco_model: only the MuJoCo tasks ({', '.join(mujoco.TASKS)}) have model "
+                                  f"files to choose, not '{task.name}'")
+            return mujoco.mujoco_variant(task.name, model)
         return get_task(task.name)
     make, label, field = _env_source(cfg)
     return gym_task(make, label=label, field=field, success_key=task.success_key,
