@@ -1,11 +1,13 @@
 """How a finished run's policies fare as the release's evaluation perturbation grows: mean return per method and
 seed at each size σ, observations and actions perturbed together as the task's own evaluation does.
 
-``python scripts/noise_response.py RUN_DIR [--levels 0 0.01 0.03] [--episodes 20] [--mujoco-model v5|d4rl] [--out FILE]``
+``python scripts/noise_response.py RUN_DIR [--levels 0 0.01 0.03] [--episodes 20] [--mujoco-model v5|d4rl]
+[--perturb both|observation|action] [--out FILE]``
 
 Episodes come from env seeds ``eval.seed_offset + seed`` of the run's own config (development runs: 50000+), so the
 run's evaluation at its own σ is one of the rows. No training: the policies are the ones the run saved.
-``--mujoco-model`` evaluates them on other MuJoCo model files than the run's (``task.mujoco_model``).
+``--mujoco-model`` evaluates them on other MuJoCo model files than the run's (``task.mujoco_model``); ``--perturb``
+perturbs the observations or the actions alone.
 """
 from __future__ import annotations
 
@@ -24,21 +26,23 @@ from ccil_rl.run.task import make_task  # noqa: E402
 from ccil_rl.saved_runs import load_run_directory, load_saved_policy, saved_seeds  # noqa: E402
 
 
-def noise_response(run_dir: Path, levels: list[float], episodes: int, mujoco_model: str | None = None) -> dict:
+def noise_response(run_dir: Path, levels: list[float], episodes: int, mujoco_model: str | None = None,
+                   perturb: str = "both") -> dict:
     """Per method, per seed, the mean return at each perturbation size."""
     cfg, task, demos = load_run_directory(run_dir)
     if mujoco_model is not None:
         cfg.task.mujoco_model = mujoco_model
         task = make_task(cfg)
     out: dict = {"run_dir": str(run_dir), "task": task.name, "mujoco_model": cfg.task.get("mujoco_model", "v5"),
-                 "levels": levels, "episodes": episodes,
+                 "perturb": perturb, "levels": levels, "episodes": episodes,
                  "run_sigma": [cfg.eval.observation_noise, cfg.eval.action_noise], "methods": {}}
     for method in cfg.methods:
         per_seed = {}
         for seed in saved_seeds(run_dir, method):
             # the observations a method's policy standardises on are rebuilt from the saved state, not these
             policy = load_saved_policy(run_dir / f"seed{seed}_{method}.pt", cfg, task, demos["observation"])
-            blocks = [Block(policy, level, level) for level in levels]
+            blocks = [Block(policy, level if perturb != "action" else 0.0, level if perturb != "observation" else 0.0)
+                      for level in levels]
             figures = evaluate_blocks(task, blocks, episodes=episodes, max_steps=episode_steps(cfg, task),
                                       seed=cfg.eval.seed_offset + seed)
             per_seed[seed] = [f["return_mean"] for f in figures]
@@ -53,10 +57,11 @@ def main() -> None:
     parser.add_argument("--levels", type=float, nargs="+", default=[0.0, 0.01, 0.03])
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--mujoco-model", choices=["v5", "d4rl"], default=None)
+    parser.add_argument("--perturb", choices=["both", "observation", "action"], default="both")
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    result = noise_response(args.run_dir, args.levels, args.episodes, args.mujoco_model)
+    result = noise_response(args.run_dir, args.levels, args.episodes, args.mujoco_model, args.perturb)
     text = json.dumps(result, indent=1) + "\n"
     if args.out:
         args.out.write_text(text)
