@@ -8,6 +8,9 @@ reference is timed on a subset and reported as labels/s. Labels must agree to 1e
 ``explicit_vs_one_forward_pass`` bounds the explicit case: an explicit label is one network pass, so its rate
 cannot exceed that of the bare 512×512 network on the same 25,000 inputs (ratio ≤ 1 means compute-bound).
 
+``backtrack_explicit_sampled_label_error`` is the explicit labelling with ``label_error`` estimated at a 4096-transition
+sample (``budget.max_label_error_transitions``) against the same labelling estimating it everywhere.
+
 ``python benchmarks/labels.py [--transitions 25000] [--reference-samples 300]``
 """
 from __future__ import annotations
@@ -101,6 +104,10 @@ def main() -> None:
     full = CorrectiveLabeler(model, mode="backtrack", solver="explicit", tolerance=tol)
     full_rate = data.shape[0] / best_time(lambda: full(data), repeats=2)
     cases.append(case("backtrack_explicit_with_label_error", full_rate, cases[0]["reference"], "labels/s", higher_is_better=True))
+    # label_error at a 4096-transition sample (the published budgets' budget.max_label_error_transitions)
+    sampled = CorrectiveLabeler(model, mode="backtrack", solver="explicit", tolerance=tol, error_transitions=4096)
+    sampled_rate = data.shape[0] / best_time(lambda: sampled(data), repeats=2)
+    cases.append(case("backtrack_explicit_sampled_label_error", sampled_rate, full_rate, "labels/s", higher_is_better=True))
     emit("labels", cases, max_abs_difference=agreement, transitions=data.shape[0],
          reference_samples=args.reference_samples, model="ResidualDynamics(11, 3, 512x512)")
 

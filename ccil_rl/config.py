@@ -210,6 +210,11 @@ class BudgetConfig:
                                                     "on, drawn uniformly with a fixed seed (standard error of the "
                                                     "within-bound fraction at most 0.5/√n); null: every one",
                                                     optional(POSITIVE_INT), earlier=None)
+    max_label_error_transitions: Optional[int] = setting(
+        None, "estimate the labels' label_error (local Lipschitz × gap, whose power iterations are most of an explicit "
+        "labelling's cost) at a uniform sample of this many expert transitions, drawn with a fixed seed, so its mean "
+        "is a sampled figure; the labels themselves are unchanged, and labels.error_quantile still measures every "
+        "one; null: every transition", optional(POSITIVE_INT), earlier=None)
     validation_episodes: int = setting(10, "episodes of each learning-curve probe on validation seeds (0: no "
                                        "probes)", at_least(0, "a non-negative integer"))
     max_episode_steps: Optional[int] = setting(None, "cap on demonstration and evaluation episode length; null: the "

@@ -89,7 +89,8 @@ def test_the_hash_leaves_out_the_fields_it_always_left_out_and_a_later_field_at_
         "task.max_episode_steps": None, "task.success_key": None, "task.expert": None, "task.true_dynamics": None,
         "data.chunk_episodes": 250,  # every count collected before it fitted in one chunk of 250
         "budget.max_certificate_labels": None, "task.observe_progress": True,
-        "labels.max_transitions": None, "task.actuation_noise_rpm": None, "task.mujoco_model": "v5"}
+        "labels.max_transitions": None, "task.actuation_noise_rpm": None, "task.mujoco_model": "v5",
+        "budget.max_label_error_transitions": None}
 
 
 def test_changing_progress_keeps_the_hash_and_changing_policy_lr_changes_it(default_cfg):

@@ -341,3 +341,56 @@ def test_a_label_cap_labels_a_seeded_uniform_sample_and_keeps_source_rows_of_the
     assert labelled_transitions(demos.shape[0], demos.shape[0], 3) is None
     OmegaConf.update(cfg, "labels.max_transitions", None)
     assert generate_labels(demos, cfg.labels, task, model=None, seed=3)[0].shape[0] == 2 * demos.shape[0]
+
+
+# ------------------------------------------------------------------------------ sampled label error
+def _model_and_transitions(n: int = 300):
+    from tensordict import TensorDict
+
+    torch.manual_seed(0)
+    td = TensorDict({"observation": torch.randn(n, 4), "action": torch.randn(n, 2),
+                     "next": {"observation": torch.randn(n, 4)}}, [n])
+    return ResidualDynamics(4, 2, hidden=(16,)).fit_normalization(td), td
+
+
+@pytest.mark.parametrize("mode", ["backtrack", "disturbed_action"])
+def test_a_sampled_label_error_leaves_the_labels_alone_and_agrees_where_it_is_measured(mode):
+    model, td = _model_and_transitions()
+    kwargs = dict(mode=mode, num_draws=3, action_noise=0.1, seed=5)
+    full = CorrectiveLabeler(model, **kwargs)(td)
+    sampled = CorrectiveLabeler(model, error_transitions=50, **kwargs)(td)
+    for key in OUT_KEYS:
+        if key != "label_error":
+            assert torch.equal(full[key], sampled[key]), key
+    measured = torch.isfinite(sampled["label_error"])
+    draws = 1 if mode == "backtrack" else 3
+    assert int(measured.sum()) == 50 * draws  # every draw of a measured transition
+    torch.testing.assert_close(sampled["label_error"][measured], full["label_error"][measured], rtol=1e-5, atol=1e-6)
+
+
+def test_the_label_error_filter_measures_every_label_whatever_the_sample():
+    model, td = _model_and_transitions()
+    labels = CorrectiveLabeler(model, mode="backtrack", error_quantile=0.5, error_transitions=10)(td)
+    assert torch.isfinite(labels["label_error"]).all() and labels["accepted"].float().mean() == pytest.approx(0.5, abs=0.01)
+    with pytest.raises(ValueError, match="error_transitions must be at least 1"):
+        CorrectiveLabeler(model, error_transitions=0)
+
+
+def test_a_run_with_a_label_error_sample_has_the_same_labels_and_a_close_mean_figure(pendulum_demos):
+    from omegaconf import OmegaConf
+
+    from ccil_rl.run.stages import generate_labels
+
+    task = get_task("pendulum_cont")
+    demos = pendulum_demos["pendulum_cont"]  # 400 transitions
+    model = ResidualDynamics(task.obs_dim, task.action_dim, hidden=(32,)).fit_normalization(demos)
+    lcfg = OmegaConf.create({"dynamics": "learned", "mode": "backtrack", "solver": "explicit", "init": "target",
+                             "num_draws": 1, "action_noise": 0.0, "tolerance": 1e-5, "max_iterations": 10,
+                             "max_distance": None, "error_quantile": None})
+    full, full_stats = generate_labels(demos, lcfg, task, model=model, seed=0)
+    sampled, stats = generate_labels(demos, lcfg, task, model=model, seed=0, error_transitions=100)
+    assert torch.equal(full["observation"], sampled["observation"]) and torch.equal(full["accepted"], sampled["accepted"])
+    assert {k: v for k, v in stats.items() if k != "label_error_mean"} == \
+        {k: v for k, v in full_stats.items() if k != "label_error_mean"}
+    errors = full["label_error"][full["accepted"]]
+    assert abs(stats["label_error_mean"] - full_stats["label_error_mean"]) < 4 * float(errors.std()) / 100 ** 0.5

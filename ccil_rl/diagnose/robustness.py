@@ -64,7 +64,8 @@ def main(args: argparse.Namespace) -> None:
         dynamics_file = args.run_dir / f"seed{seed}_dynamics.pt"
         if dynamics_file.exists() and cfg.labels.dynamics == "learned":
             model = load_saved_dynamics(dynamics_file, cfg, task)
-            labels, stats = generate_labels(demos, cfg.labels, task, model=model, seed=seed)
+            labels, stats = generate_labels(demos, cfg.labels, task, model=model, seed=seed,
+                                    error_transitions=cfg.budget.get("max_label_error_transitions"))
             try:
                 check_regenerated_labels(results["labels"]["per_seed"][results["seeds"].index(seed)], stats, seed)
             except SavedRunError as err:

@@ -63,6 +63,10 @@ class CorrectiveLabeler(TensorDictModuleBase):
         power_iterations: power-iteration steps for the local Lipschitz figure of ``label_error``.
         estimate_error: compute ``label_error`` (the costliest part of explicit labels); when False it is
             NaN and ``error_quantile`` cannot be used.
+        error_transitions: estimate ``label_error`` at a uniform sample of this many expert transitions only
+            (drawn by a generator of ``seed`` apart from the label draws, so the labels are unchanged), NaN at the
+            others: the mean figure within its sampling error at a fraction of the cost. None: every transition;
+            ignored when ``error_quantile`` needs every label's figure.
         seed: seed of the action draws.
 
     Reads ``observation``, ``action``, ``("next", "observation")``; returns a *new* TensorDict of labels with
@@ -96,6 +100,7 @@ class CorrectiveLabeler(TensorDictModuleBase):
         chunk_size: int = 65536,
         power_iterations: int = 5,
         estimate_error: bool = True,
+        error_transitions: int | None = None,
         seed: int = 0,
     ) -> None:
         super().__init__()
@@ -111,6 +116,8 @@ class CorrectiveLabeler(TensorDictModuleBase):
             raise ValueError(f"error_quantile must be in [0, 1], got {error_quantile}")
         if error_quantile is not None and not estimate_error:
             raise ValueError("error_quantile filters on label_error, which needs estimate_error=True")
+        if error_transitions is not None and error_transitions < 1:
+            raise ValueError(f"error_transitions must be at least 1, got {error_transitions}")
         self.model = residual_fn if isinstance(residual_fn, ResidualDynamics) else None
         if self.model is not None:
             residual_fn = self.model.residual
@@ -125,6 +132,8 @@ class CorrectiveLabeler(TensorDictModuleBase):
         self.chunk_size = chunk_size
         self.power_iterations = power_iterations
         self.estimate_error = estimate_error
+        self.error_transitions = None if error_quantile is not None else error_transitions
+        self.seed = seed
         self.generator = torch.Generator().manual_seed(seed)
 
     def _clip_action(self, action: torch.Tensor) -> torch.Tensor:
@@ -156,8 +165,18 @@ class CorrectiveLabeler(TensorDictModuleBase):
         joint = lambda x: self.residual_fn(x[..., : obs.shape[-1]], x[..., obs.shape[-1]:])
         return jacobian_spectral_norm(joint, torch.cat((obs, act), -1), iterations=self.power_iterations, init=probe)
 
+    def _measured(self, n: int) -> torch.Tensor:
+        """Which of ``n`` expert transitions get a ``label_error`` figure: all, none, or a seeded uniform sample."""
+        if not self.estimate_error:
+            return torch.zeros(n, dtype=torch.bool)
+        if self.error_transitions is None or n <= self.error_transitions:
+            return torch.ones(n, dtype=torch.bool)
+        chosen = torch.randperm(n, generator=torch.Generator().manual_seed(self.seed))[: self.error_transitions]
+        return torch.zeros(n, dtype=torch.bool).index_fill_(0, chosen, True)
+
     def _label_chunk(
-        self, obs: torch.Tensor, act: torch.Tensor, nxt: torch.Tensor, noise: torch.Tensor, probe: torch.Tensor
+        self, obs: torch.Tensor, act: torch.Tensor, nxt: torch.Tensor, noise: torch.Tensor, probe: torch.Tensor,
+        measured: torch.Tensor,
     ) -> dict[str, torch.Tensor]:
         if self.mode == "backtrack":
             label_action, target, anchor_obs, anchor_act = act, obs, obs, act
@@ -169,11 +188,13 @@ class CorrectiveLabeler(TensorDictModuleBase):
         state, converged = self._solve(target if self.init == "target" else anchor_obs, label_action, target)
         converged = converged & torch.isfinite(state).all(-1)
         state = torch.where(converged[..., None], state, anchor_obs)
-        if self.estimate_error:
-            # the local Lipschitz figure depends on the expert point only: once per transition, not per draw
-            local_l = self._local_lipschitz(obs, act, probe).repeat_interleave(self.num_draws, 0)
-        else:
-            local_l = torch.full(state.shape[:-1], float("nan"))
+        # the local Lipschitz figure depends on the expert point only: once per transition, not per draw
+        local_l = torch.full(obs.shape[:-1], float("nan"))
+        if measured.all():
+            local_l = self._local_lipschitz(obs, act, probe)
+        elif measured.any():
+            local_l[measured] = self._local_lipschitz(obs[measured], act[measured], probe[measured])
+        local_l = local_l.repeat_interleave(self.num_draws, 0)
         gap = torch.cat((state - anchor_obs, label_action - anchor_act), -1).norm(dim=-1)
         return {
             "observation": state,
@@ -193,10 +214,11 @@ class CorrectiveLabeler(TensorDictModuleBase):
         n, draws = obs.shape[0], self.num_draws
         noise = torch.randn((n * draws, act.shape[-1]), generator=self.generator) * self.action_noise
         probe = torch.randn((n, obs.shape[-1] + act.shape[-1]), generator=self.generator)
+        measured = self._measured(n)
         c = self.chunk_size
         chunks = [
             self._label_chunk(obs[i : i + c], act[i : i + c], nxt[i : i + c],
-                              noise[i * draws : (i + c) * draws], probe[i : i + c])
+                              noise[i * draws : (i + c) * draws], probe[i : i + c], measured[i : i + c])
             for i in range(0, n, c)
         ]
         out = {k: torch.cat([c[k] for c in chunks]) for k in chunks[0]}

@@ -14,7 +14,8 @@ DEFAULT_RECORDS = ROOT / "results" / "selection"
 
 # what a run measures rather than what it trains: free to differ between the selection and the held-out run
 MEASUREMENT_FIELDS = ("seeds", "budget.seeds", "budget.eval_episodes", "budget.validation_episodes",
-                      "budget.max_certificate_labels", "eval.seed_offset", "robustness", "protocol")
+                      "budget.max_certificate_labels", "budget.max_label_error_transitions",
+                      "eval.seed_offset", "robustness", "protocol")
 
 
 def record_path(cfg: DictConfig) -> Path:

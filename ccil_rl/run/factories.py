@@ -36,9 +36,10 @@ def make_dynamics_training(
     return model, loss, continuity.projection(model)
 
 
-def make_labeler(lcfg: DictConfig, task: TaskSpec, model: ResidualDynamics | None, seed: int) -> CorrectiveLabeler:
+def make_labeler(lcfg: DictConfig, task: TaskSpec, model: ResidualDynamics | None, seed: int,
+                 error_transitions: int | None = None) -> CorrectiveLabeler:
     """The :class:`CorrectiveLabeler` of ``lcfg`` on the learned ``model`` or, with ``labels.dynamics=true``, on
-    the task's true one-step map."""
+    the task's true one-step map; ``label_error`` at ``error_transitions`` sampled transitions (None: all)."""
     if lcfg.dynamics == "true":
         if task.true_dynamics is None:
             raise ValueError(f"labels.dynamics=true needs a task with true dynamics; {task.name} has none")
@@ -58,6 +59,7 @@ def make_labeler(lcfg: DictConfig, task: TaskSpec, model: ResidualDynamics | Non
         error_quantile=lcfg.error_quantile,
         action_low=task.action_low,
         action_high=task.action_high,
+        error_transitions=error_transitions,
         seed=seed,
     )
 

@@ -59,7 +59,8 @@ def run_seed(cfg: DictConfig, task: TaskSpec, demos: TensorDictBase, seed: int, 
         log(f"generating {cfg.labels.mode} labels ({cfg.labels.solver})")
         with timer("labels"):
             labels, result["labels"] = cache.get_or_compute_labels(
-                lambda: stages.generate_labels(demos, cfg.labels, task, model=model, seed=seed))
+                lambda: stages.generate_labels(demos, cfg.labels, task, model=model, seed=seed,
+                                               error_transitions=cfg.budget.get("max_label_error_transitions")))
     policies, steps = {}, {}
     for method in cfg.methods:
         log(f"training {method}")

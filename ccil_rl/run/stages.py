@@ -223,6 +223,12 @@ def _fit_candidate(fit: Callable[..., tuple[ResidualDynamics, dict]], max_steps:
 
 
 # --------------------------------------------------------------------------------------------- labels
+def _finite_mean(values: torch.Tensor) -> float | None:
+    """The mean of the finite values (``label_error`` is NaN where it was not estimated); None without any."""
+    finite = values[torch.isfinite(values)]
+    return float(finite.mean()) if finite.numel() else None
+
+
 def labelled_transitions(n: int, cap: int | None, seed: int) -> torch.Tensor | None:
     """The expert rows to label: None (all of them) without a ``cap`` or with ``n <= cap``, else ``cap`` rows drawn
     uniformly without replacement by a generator of ``seed``, in ascending order."""
@@ -233,11 +239,14 @@ def labelled_transitions(n: int, cap: int | None, seed: int) -> torch.Tensor | N
 
 def generate_labels(
     demos: TensorDictBase, lcfg: DictConfig, task: TaskSpec, *, model: ResidualDynamics | None, seed: int,
+    error_transitions: int | None = None,
 ) -> tuple[TensorDictBase, dict]:
     """Corrective labels for every expert transition (or a uniform sample of ``labels.max_transitions`` of them,
-    ``source_index`` still counting rows of ``demos``), and their counts and error figures."""
+    ``source_index`` still counting rows of ``demos``), and their counts and error figures; ``label_error`` is
+    estimated at ``error_transitions`` sampled transitions (``budget.max_label_error_transitions``; None: all)."""
     sample = labelled_transitions(demos.shape[0], lcfg.get("max_transitions"), seed)  # .get: absent from older configs
-    labels = make_labeler(lcfg, task, model, seed)(demos if sample is None else demos[sample])
+    labeler = make_labeler(lcfg, task, model, seed, error_transitions)
+    labels = labeler(demos if sample is None else demos[sample])
     if sample is not None:
         labels["source_index"] = sample[labels["source_index"]]
     accepted = labels["accepted"]
@@ -245,7 +254,7 @@ def generate_labels(
         "generated": int(labels.shape[0]),
         "converged": int(labels["converged"].sum()),
         "accepted": int(accepted.sum()),
-        "label_error_mean": float(labels["label_error"][accepted].mean()) if accepted.any() else None,
+        "label_error_mean": _finite_mean(labels["label_error"][accepted]),
         "distance_mean": float(labels["distance"][accepted].mean()) if accepted.any() else None,
         "oracle_label_error_mean": None,
         "oracle_label_error_quantiles": None,
