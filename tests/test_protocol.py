@@ -117,6 +117,7 @@ def test_selection_keeps_the_best_development_return_and_fixes_it_for_later_axes
     assert record["settings"]["noisebc.sigma"] == 0.2
     # every run is a development run of the judge alone, later axes with the earlier winners
     assert all(list(c.seeds) == [0, 1, 2, 3, 4] and c.eval.seed_offset == 50000 for c in seen)
+    assert all(not c.robustness.enabled and c.budget.validation_episodes == 0 for c in seen)  # figures nothing reads
     assert [list(c.methods) for c in seen] == [["noisebc"]] * 2 + [["bc"]] * 2
     assert [c.noisebc.sigma for c in seen[2:]] == [0.2, 0.2]
     assert len({c.shared_cache for c in seen}) == 1

@@ -32,10 +32,11 @@ from ccil_rl.run.aggregate import environment_info
 
 
 def development_overrides(cfg: DictConfig, shared_cache: Path) -> list[str]:
-    """What turns a run into a development run of the selection."""
+    """What turns a run into a development run of the selection: the development seeds and episodes, the shared
+    cache, and none of the figures the choice does not read (robustness, learning-curve probes)."""
     seeds = ",".join(str(s) for s in cfg.protocol.development_seeds)
     return [f"seeds=[{seeds}]", f"eval.seed_offset={cfg.protocol.development_seed_offset}",
-            f"shared_cache={shared_cache}", "robustness.enabled=false"]
+            f"shared_cache={shared_cache}", "robustness.enabled=false", "budget.validation_episodes=0"]
 
 
 def development_return(results: dict, judge: str) -> list[float]:
