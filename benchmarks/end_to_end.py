@@ -43,7 +43,8 @@ def main() -> None:
     before, after = (json.loads(p.read_text()) for p in (args.before, args.after))
     same = all(before["methods"][m]["per_seed"] == after["methods"][m]["per_seed"] for m in before["methods"])
     sweeps = [(run.get("robustness") or {}).get("perturbation") for run in (before, after)]
-    if before["config"]["task"] != after["config"]["task"] or before["seeds"] != after["seeds"]:
+    # the task by name: a later version's task config may hold fields the earlier one did not know
+    if before["task"] != after["task"] or before["seeds"] != after["seeds"]:
         sys.exit("error: the two runs are not of the same task and seeds")
     cases = [case(f"{before['task']}_{stage}", after["timings_s"][stage], before["timings_s"][stage], "s/seed",
                   higher_is_better=False) for stage in STAGES if stage in before["timings_s"]]
