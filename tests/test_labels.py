@@ -325,7 +325,8 @@ def test_a_label_cap_labels_a_seeded_uniform_sample_and_keeps_source_rows_of_the
     from omegaconf import OmegaConf
 
     from ccil_rl.config import compose_config
-    from ccil_rl.run.stages import generate_labels, labelled_transitions
+    from ccil_rl.labels.labeler import sampled_transitions as labelled_transitions
+    from ccil_rl.run.stages import generate_labels
 
     task, demos = get_task("pendulum_cont"), pendulum_demos["pendulum_cont"]
     cfg = compose_config(["task=pendulum_cont", "labels=known_dynamics", "labels.mode=disturbed_action", "labels.num_draws=2",

@@ -41,13 +41,9 @@ def _oracle_factory(task: str, model: str):
     return next_state
 
 
-def mujoco_variant(task: str, model: str) -> TaskSpec:
+def mujoco_task(task: str, model: str = "v5") -> TaskSpec:
     """``task`` on the MuJoCo model file ``model`` names (``task.mujoco_model``: ``v5``, or ``d4rl``, the files the
     paper's D4RL data were recorded with; see :data:`ccil_rl.envs.mujoco.MODELS`), env and oracle alike."""
-    return _mujoco_task(task, model)
-
-
-def _mujoco_task(task: str, model: str = "v5") -> TaskSpec:
     obs_dim, action_dim = DIMS[task]
     make_env = _env_factory(task, model)
     return TaskSpec(
@@ -70,4 +66,4 @@ def _mujoco_task(task: str, model: str = "v5") -> TaskSpec:
     )
 
 
-TASKS: dict[str, TaskSpec] = {task: _mujoco_task(task) for task in GYM_IDS}
+TASKS: dict[str, TaskSpec] = {task: mujoco_task(task) for task in GYM_IDS}

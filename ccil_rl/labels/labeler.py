@@ -169,9 +169,9 @@ class CorrectiveLabeler(TensorDictModuleBase):
         """Which of ``n`` expert transitions get a ``label_error`` figure: all, none, or a seeded uniform sample."""
         if not self.estimate_error:
             return torch.zeros(n, dtype=torch.bool)
-        if self.error_transitions is None or n <= self.error_transitions:
+        chosen = sampled_transitions(n, self.error_transitions, self.seed)
+        if chosen is None:
             return torch.ones(n, dtype=torch.bool)
-        chosen = torch.randperm(n, generator=torch.Generator().manual_seed(self.seed))[: self.error_transitions]
         return torch.zeros(n, dtype=torch.bool).index_fill_(0, chosen, True)
 
     def _label_chunk(
@@ -232,6 +232,14 @@ class CorrectiveLabeler(TensorDictModuleBase):
         out["accepted"] = accepted
         out["source_index"] = torch.arange(obs.shape[0]).repeat_interleave(self.num_draws)
         return TensorDict(out, batch_size=[n])
+
+
+def sampled_transitions(n: int, cap: int | None, seed: int) -> torch.Tensor | None:
+    """A seeded sample of ``n`` expert rows: None (all of them) without a ``cap`` or with ``n <= cap``, else ``cap``
+    rows drawn uniformly without replacement by a generator of ``seed``, in ascending order."""
+    if cap is None or n <= cap:
+        return None
+    return torch.randperm(n, generator=torch.Generator().manual_seed(seed))[:cap].sort().values
 
 
 def oracle_label_error(

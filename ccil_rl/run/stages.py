@@ -33,7 +33,7 @@ from ccil_rl.data.loaders import check_minari_spaces, load_d4rl, load_minari, lo
 from ccil_rl.datasets import paper_data_path
 from ccil_rl.errors import ConfigError
 from ccil_rl.evaluation import evaluate_policy
-from ccil_rl.labels.labeler import oracle_label_error
+from ccil_rl.labels.labeler import oracle_label_error, sampled_transitions
 from ccil_rl.methods import BufferSettings, get_method, training_set
 from ccil_rl.modules.dynamics import ResidualDynamics
 from ccil_rl.objectives.continuity import continuity_figures
@@ -229,14 +229,6 @@ def _finite_mean(values: torch.Tensor) -> float | None:
     return float(finite.mean()) if finite.numel() else None
 
 
-def labelled_transitions(n: int, cap: int | None, seed: int) -> torch.Tensor | None:
-    """The expert rows to label: None (all of them) without a ``cap`` or with ``n <= cap``, else ``cap`` rows drawn
-    uniformly without replacement by a generator of ``seed``, in ascending order."""
-    if cap is None or n <= cap:
-        return None
-    return torch.randperm(n, generator=torch.Generator().manual_seed(seed))[:cap].sort().values
-
-
 def generate_labels(
     demos: TensorDictBase, lcfg: DictConfig, task: TaskSpec, *, model: ResidualDynamics | None, seed: int,
     error_transitions: int | None = None,
@@ -244,7 +236,7 @@ def generate_labels(
     """Corrective labels for every expert transition (or a uniform sample of ``labels.max_transitions`` of them,
     ``source_index`` still counting rows of ``demos``), and their counts and error figures; ``label_error`` is
     estimated at ``error_transitions`` sampled transitions (``budget.max_label_error_transitions``; None: all)."""
-    sample = labelled_transitions(demos.shape[0], lcfg.get("max_transitions"), seed)  # .get: absent from older configs
+    sample = sampled_transitions(demos.shape[0], lcfg.get("max_transitions"), seed)  # .get: absent from older configs
     labeler = make_labeler(lcfg, task, model, seed, error_transitions)
     labels = labeler(demos if sample is None else demos[sample])
     if sample is not None:

@@ -43,7 +43,7 @@ def make_task(cfg: DictConfig) -> TaskSpec:
             if task.name not in mujoco.TASKS:
                 raise ConfigError(f"task.mujoco_model: only the MuJoCo tasks ({', '.join(mujoco.TASKS)}) have model "
                                   f"files to choose, not '{task.name}'")
-            return mujoco.mujoco_variant(task.name, model)
+            return mujoco.mujoco_task(task.name, model)
         return get_task(task.name)
     make, label, field = _env_source(cfg)
     return gym_task(make, label=label, field=field, success_key=task.success_key,
