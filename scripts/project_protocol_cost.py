@@ -1,0 +1,132 @@
+"""Core-hours of the full published protocol (every row × 10 seeds), projected from side-by-side seeds.
+
+The side-by-side benchmarks (``results/benchmarks/end_to_end_<row>.json``) give one seed's stage seconds at the
+current code for one row of each domain. Another row of that domain is projected stage by stage as
+
+    seconds(row, stage) = seconds(representative, stage) × old(row, stage) / old(representative, stage),
+
+where ``old`` is the per-seed stage time both rows' committed results (``results/<row>.json``) recorded, from one
+earlier code version: the change of code comes from the representative, the row's own size (episode length,
+demonstrations, label count) from the committed rows. Where a row or stage has no committed figure, the ratio of
+the two rows' committed totals stands in, and where the row has none at all, the representative's figures.
+A row whose committed results came from a held-out run of the protocol (a ``protocol`` mark naming its record)
+shows its recorded seconds beside the projection.
+
+``python scripts/project_protocol_cost.py [--results results] [--out results/benchmarks/protocol_projection.json]``
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+from pathlib import Path
+
+STAGES = ("demos", "dynamics", "labels", "policies", "evaluation", "robustness")
+SEEDS = 10
+
+# the row whose side-by-side seed stands for each domain (f1tenth: the nearest measured, a torch simulator)
+REPRESENTATIVES = {"pendulum": "pendulum_cont", "drone": "drone_flythrough", "mujoco": "hopper-d4rl_paper",
+                   "metaworld": "metaworld_drawer_close", "f1tenth": "pendulum_cont"}
+# the protocol's rows besides one per task: the paper's own demonstrations
+DATA_ROWS = ("hopper-d4rl_paper", "walker2d-d4rl_paper")
+
+
+def protocol_rows() -> dict[str, str]:
+    """Every row of the published table and its domain."""
+    rows = {}
+    for domain in REPRESENTATIVES:
+        for task in importlib.import_module(f"ccil_rl.domains.{domain}").TASKS:
+            rows[task] = domain
+    rows.update({row: "mujoco" for row in DATA_ROWS})
+    return dict(sorted(rows.items()))
+
+
+def per_seed_stages(results: dict) -> dict[str, float]:
+    """A results file's stage seconds per seed."""
+    seeds = len(results["seeds"])
+    return {stage: results["timings_s"][stage] / seeds for stage in STAGES if stage in results["timings_s"]}
+
+
+def side_by_side_seed(benchmark: dict) -> dict[str, float]:
+    """The current code's stage seconds of an end-to-end benchmark's one seed."""
+    task = benchmark["cases"][0]["name"].rsplit("_", 1)[0]
+    return {case["name"][len(task) + 1:]: case["ours"] for case in benchmark["cases"]
+            if case["name"][len(task) + 1:] in STAGES}
+
+
+def project_row(measured: dict[str, float], old_row: dict[str, float] | None,
+                old_rep: dict[str, float] | None) -> tuple[dict[str, float], str]:
+    """One seed of a row projected from its representative's measured seed; how it was scaled."""
+    if old_row is None or old_rep is None:
+        return dict(measured), "the representative's seed (no committed figures to scale by)"
+    total_ratio = sum(old_row.values()) / sum(old_rep.values())
+    projected, by_total = {}, []
+    for stage, seconds in measured.items():
+        if old_row.get(stage) and old_rep.get(stage):
+            projected[stage] = seconds * old_row[stage] / old_rep[stage]
+        else:
+            projected[stage] = seconds * total_ratio
+            by_total.append(stage)
+    how = "stage by stage" + (f" ({', '.join(by_total)} by the totals' ratio)" if by_total else "")
+    return projected, how
+
+
+def recorded_seconds(results: dict | None) -> float | None:
+    """A held-out protocol row's recorded seconds over all its seeds; None for any other file."""
+    if not results or not (results.get("protocol") or {}).get("record"):
+        return None
+    return sum(per_seed_stages(results).values()) * len(results["seeds"])
+
+
+def projection(results_dir: Path) -> dict:
+    committed = {path.stem: json.loads(path.read_text()) for path in results_dir.glob("*.json")}
+    benchmarks = results_dir / "benchmarks"
+    rows, missing = [], []
+    for row, domain in protocol_rows().items():
+        representative = REPRESENTATIVES[domain]
+        bench = benchmarks / f"end_to_end_{representative}.json"
+        if not bench.exists():
+            missing.append(row)
+            continue
+        old = {name: per_seed_stages(committed[name]) if name in committed else None for name in (row, representative)}
+        seed, how = project_row(side_by_side_seed(json.loads(bench.read_text())), old[row], old[representative])
+        rows.append({"row": row, "representative": representative, "scaled": how,
+                     "projected_seed_s": seed, "projected_core_h": SEEDS * sum(seed.values()) / 3600,
+                     "recorded_core_h": (lambda s: s / 3600 if s is not None else None)(
+                         recorded_seconds(committed.get(row)))})
+    return {"seeds": SEEDS, "rows": rows, "projected_core_h": sum(r["projected_core_h"] for r in rows),
+            "recorded_core_h": sum(r["recorded_core_h"] or 0.0 for r in rows),
+            "rows_recorded": sum(r["recorded_core_h"] is not None for r in rows),
+            "rows_without_a_measured_representative": missing}
+
+
+def table(result: dict) -> str:
+    lines = ["| row | measured on | projected core-h (10 seeds) | recorded core-h |", "|---|---|---|---|"]
+    for r in result["rows"]:
+        recorded = f"{r['recorded_core_h']:.2f}" if r["recorded_core_h"] is not None else ""
+        lines.append(f"| {r['row']} | {r['representative']} | {r['projected_core_h']:.2f} | {recorded} |")
+    lines.append(f"| **all {len(result['rows'])} rows** | | **{result['projected_core_h']:.1f}** | "
+                 f"{result['recorded_core_h']:.1f} ({result['rows_recorded']} rows) |")
+    if result["rows_without_a_measured_representative"]:
+        lines.append(f"\nNot projected (no side-by-side seed of their domain yet): "
+                     f"{', '.join(result['rows_without_a_measured_representative'])}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--results", type=Path, default=Path("results"))
+    parser.add_argument("--out", type=Path, default=None, help="where to write the projection as JSON")
+    args = parser.parse_args(argv)
+    if not (args.results / "benchmarks").is_dir():
+        sys.exit(f"error: --results: {args.results} has no benchmarks/ folder")
+    result = projection(args.results)
+    if args.out:
+        args.out.write_text(json.dumps(result, indent=1) + "\n")
+    print(table(result))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
