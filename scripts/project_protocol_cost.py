@@ -12,7 +12,7 @@ the two rows' committed totals stands in, and where the row has none at all, the
 A row whose committed results came from a held-out run of the protocol (a ``protocol`` mark naming its record)
 shows its recorded seconds beside the projection.
 
-``python scripts/project_protocol_cost.py [--results results] [--out results/benchmarks/protocol_projection.json]``
+``python scripts/project_protocol_cost.py [--results results] [--out results/cost/protocol_projection.json]``
 """
 from __future__ import annotations
 
@@ -123,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         sys.exit(f"error: --results: {args.results} has no benchmarks/ folder")
     result = projection(args.results)
     if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result, indent=1) + "\n")
     print(table(result))
     return 0
