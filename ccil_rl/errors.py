@@ -16,6 +16,10 @@ class DataError(CCILError):
     """Invalid or unreadable demonstrations."""
 
 
+class DoesNotFitError(DataError):
+    """Data a run would need that this machine's memory cannot hold, found before the stage that makes them."""
+
+
 class TrainingError(CCILError):
     """A training stage that cannot go on (e.g. a non-finite loss)."""
 

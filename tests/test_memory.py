@@ -1,4 +1,4 @@
-"""A demonstration count that does not fit in memory stops before anything is collected, in one line."""
+"""Demonstrations or labels that do not fit in memory stop before anything is collected or trained, in one line."""
 from __future__ import annotations
 
 import pytest
@@ -48,3 +48,28 @@ def test_the_pipeline_stops_before_collecting_a_count_that_does_not_fit(monkeypa
     cfg = compose_cfg("task=drone_hover", "task.demos=5000", "progress=false")
     with pytest.raises(DataError, match=r"^task.demos: 5000 demonstrations"):
         stages.prepare_demonstrations(cfg, get_task("drone_hover"))
+
+
+def test_a_label_set_counts_every_draw_of_every_labelled_transition():
+    from omegaconf import OmegaConf
+
+    disturbed = OmegaConf.create({"mode": "disturbed_action", "num_draws": 20, "max_transitions": None})
+    assert memory.label_count(2_400_000, disturbed) == 48_000_000
+    assert memory.label_count(2_400_000, OmegaConf.merge(disturbed, {"max_transitions": 240_000})) == 4_800_000
+    backtrack = OmegaConf.create({"mode": "backtrack", "num_draws": 20, "max_transitions": None})
+    assert memory.label_count(2_400_000, backtrack) == 2_400_000  # one label a transition, whatever num_draws says
+    assert memory.label_row_bytes(21, 4) == 202  # the drone's label rows
+
+
+def test_the_pipeline_stops_before_training_on_labels_that_do_not_fit(monkeypatch, tmp_path):
+    from ccil_rl.config import compose_config
+    from ccil_rl.errors import DoesNotFitError
+    from ccil_rl.run import run, stages
+
+    monkeypatch.setattr(memory, "available_memory", lambda: 2**20)  # 1 MiB: a smoke demo set fits, its labels not
+    monkeypatch.setattr(stages, "train_dynamics", lambda *a, **k: pytest.fail("trained anyway"))
+    cfg = compose_config(["task=pendulum_cont", "budget=smoke", "labels=disturbed_action", "progress=false",
+                          "logger.backend=none"])
+    with pytest.raises(DoesNotFitError, match=r"^labels.max_transitions: .* M labels need about .* GiB"):
+        run(cfg, tmp_path / "run")
+    assert not (tmp_path / "run" / "seeds").exists()

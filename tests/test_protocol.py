@@ -147,6 +147,22 @@ def test_an_option_that_composes_to_an_earlier_axis_winner_reuses_its_run(tmp_pa
     assert noisebc["candidates"][0]["same_as"] is None
 
 
+def test_an_option_this_machine_cannot_hold_is_recorded_with_its_reason_and_never_wins(tmp_path):
+    from ccil_rl.errors import DoesNotFitError
+
+    axes = "protocol.candidates=[{name:noise,judge:noisebc,options:[['noisebc.sigma=0.1'],['noisebc.sigma=0.2']]}]"
+    canned = _canned({("noisebc", 0.1): [1.0, 1.0, 1.0]}, [])
+
+    def execute(cfg, run_dir):
+        if cfg.noisebc.sigma == 0.2:
+            raise DoesNotFitError("labels.max_transitions: 48.0 M labels need about 54.2 GiB")
+        return canned(cfg, run_dir)
+    (noise,) = select(["task=pendulum_cont", "budget=smoke", axes], tmp_path, say=lambda m: None,
+                      execute=execute)["axes"]
+    assert noise["winner"] == 0
+    assert noise["candidates"][1]["mean"] is None and "54.2 GiB" in noise["candidates"][1]["does_not_fit"]
+
+
 def test_a_real_selection_writes_a_record_that_the_held_out_guard_accepts(tmp_path):
     axes = "protocol.candidates=[{name:noise,judge:noisebc,options:[['noisebc.sigma=0.01'],['noisebc.sigma=0.1']]}]"
     records = tmp_path / "records"

@@ -5,7 +5,9 @@ run (its own directory under ``--runs``, so a killed selection resumes) on ``pro
 evaluation episodes from ``protocol.development_seed_offset``, training only the axis' judge, with the winners of
 the earlier axes fixed; the option of highest mean development return wins (the first listed on a tie). An option
 that composes to a run already made for the same judge (the task's own label type; an earlier axis' winner, as
-the scaler axis' first option) reuses that run's figures, its record saying which (``same_as``: "axis/index"). The runs
+the scaler axis' first option) reuses that run's figures, its record saying which (``same_as``: "axis/index"). An
+option whose data this machine's memory cannot hold (:class:`~ccil_rl.errors.DoesNotFitError`, raised before
+anything trains) is recorded with the reason (``does_not_fit``) and cannot win. The runs
 share one ``shared_cache``: the demonstrations are collected once and each seed's dynamics model is trained once
 for every labels candidate. The record goes to ``results/selection/<task>[-<data>].json`` under ``protocol``
 (other keys of an existing record, e.g. the D.3 dynamics choice, are kept); the winners' settings then go into
@@ -25,6 +27,7 @@ from omegaconf import DictConfig
 
 from ccil_rl.artifacts import read_json, write_json
 from ccil_rl.config import compose_config
+from ccil_rl.errors import DoesNotFitError
 from ccil_rl.protocol.candidates import Axis, axes_from_config
 from ccil_rl.protocol.record import ROOT, record_path, result_settings
 from ccil_rl.run import run
@@ -63,13 +66,22 @@ def select(overrides: list[str], runs: Path, say: Callable[[str], None] = print,
                 scores.append({**earlier, "option": list(option), "same_as": same_as})
                 continue
             say(f"{axis.name} {index + 1}/{len(axis.options)}: {' '.join(option) or '(as configured)'}")
-            per_seed = development_return(execute(cfg, runs / axis.name / str(index)), axis.judge)
+            try:
+                per_seed = development_return(execute(cfg, runs / axis.name / str(index)), axis.judge)
+            except DoesNotFitError as err:  # this machine cannot hold it: recorded, never a winner
+                scores.append({"option": list(option), "per_seed": None, "mean": None, "std": None, "same_as": None,
+                               "does_not_fit": str(err)})
+                say(f"{axis.name} {index + 1}/{len(axis.options)}: does not fit ({err})")
+                continue
             scores.append({"option": list(option), "per_seed": per_seed, "mean": statistics.fmean(per_seed),
                            "std": statistics.stdev(per_seed) if len(per_seed) > 1 else 0.0, "same_as": None})
             already_run[key] = (f"{axis.name}/{index}", scores[-1])
             say(f"{axis.name} {index + 1}/{len(axis.options)}: mean development return {scores[-1]['mean']:.4g} "
                 f"(per seed {', '.join(f'{r:.4g}' for r in per_seed)})")
-        best = max(range(len(scores)), key=lambda i: (scores[i]["mean"], -i))
+        feasible = [i for i, score in enumerate(scores) if score["mean"] is not None]
+        if not feasible:
+            raise DoesNotFitError(f"protocol.candidates: no option of axis '{axis.name}' fits this machine's memory")
+        best = max(feasible, key=lambda i: (scores[i]["mean"], -i))
         fixed += list(axis.options[best])
         decided.append({"axis": axis.name, "judge": axis.judge, "candidates": scores, "winner": best})
         say(f"{axis.name}: {' '.join(axis.options[best]) or '(as configured)'} "

@@ -20,8 +20,10 @@ from tensordict import TensorDictBase
 
 from ccil_rl.artifacts import file_lock, write_json
 from ccil_rl.config import validate_config
+from ccil_rl.data import memory
 from ccil_rl.data.demos import save_demonstrations
 from ccil_rl.errors import ConfigError
+from ccil_rl.methods import get_method
 from ccil_rl.protocol import check_protocol
 from ccil_rl.run.aggregate import aggregate, environment_info, gathered_timings
 from ccil_rl.run.cache import SeedCache, load_finished_seed, run_key
@@ -63,6 +65,9 @@ def _run(cfg: DictConfig, run_dir: Path) -> dict:
         demos = cached_demonstrations(cfg, task, demo_cache)
         save_demonstrations(demos, run_dir / "demos.npz")
     timings["demos"] = time.perf_counter() - t
+    if any(get_method(m).needs_labels for m in cfg.methods):  # before any model trains: labels that cannot be held
+        memory.check_labels_fit(memory.label_count(demos.shape[0], cfg.labels), demos["observation"].shape[-1],
+                                demos["action"].shape[-1], available=memory.available_memory())
     # finished seeds are reused only for the same config and the very same demonstrations
     digest = run_key(cfg, demos)
     per_seed = [finished_seed(cfg, task, demos, seed, run_dir, digest) for seed in seeds]
