@@ -113,10 +113,12 @@ def test_the_hash_changes_with_a_field_exactly_when_it_affects_results(entry, de
 # These pin the config hash of results already on disk: a change here makes every finished seed of these
 # configs run again.
 PINNED_HASHES = {
-    ("task=pendulum_cont",): "8755fe6c0da30dc5",
+    # pendulum_cont's selection record (results/selection/pendulum_cont.json) moved its defaults: noisebc.sigma 0.003,
+    # labels.solver newton (the default task, so the spectral pin below moved with it)
+    ("task=pendulum_cont",): "e8b9e9ca38957267",
     # data=d4rl_paper sets task.mujoco_model=d4rl (the model files its data were recorded with): a new hash
     ("task=hopper", "data=d4rl_paper"): "9e9e4ad74006c877",
-    ("dynamics=spectral", "dynamics.continuity.cap=1.5"): "db624902c962d4a1",
+    ("dynamics=spectral", "dynamics.continuity.cap=1.5"): "583ad4580468ef5e",
     ("task=drone_hover", "budget=smoke", "policy.obs_std_eps=1e-3", "progress=false", "seeds=[1,2]"): "b8acf7c0f075a2f3",
 }
 

@@ -15,9 +15,12 @@ dynamics:
   epochs: 100
   batch_size: 512
 labels:
+  solver: newton  # chosen on development seeds (results/selection/pendulum_cont.json): the exact root
   num_draws: 20
   action_noise: 1.0e-5
   max_distance: 1.0
+noisebc:
+  sigma: 0.003  # chosen on development seeds (results/selection/pendulum_cont.json)
 policy:
   epochs: 100
   batch_size: 512
