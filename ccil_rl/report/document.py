@@ -13,6 +13,7 @@ from pathlib import Path
 from ccil_rl.diagnose import records as record_tables  # the module, read at call time: it imports this package
 from ccil_rl.report import data_curves
 from ccil_rl.report.bounded import bounded_table
+from ccil_rl.report.choices import choices_table
 from ccil_rl.report.paper_vs_ours import paper_vs_ours_table
 from ccil_rl.report.load import load_results
 from ccil_rl.report.plots import plot_normalised, plot_returns, plot_robustness, plot_selection
@@ -39,6 +40,7 @@ def full_report(results: dict[str, Results], directory: Path, has_normalised: bo
     lines += [*_section("## Data-efficiency curves", data_curves.section(directory, "curves.png", tables=True)),
               *_section("## The paper against ours", paper_vs_ours_table(results, directory)),
               *_section("## Bounded scores", bounded_table(results, directory)),
+              *_section("## Settings chosen on development seeds", choices_table(directory)),
               *_section("## Per-seed mean returns", per_seed_lines(results)),
               *_section("## Labels and dynamics (means over seeds)", label_table(results)),
               *_section("## Label coverage", record_tables.LABEL_SETTINGS.table(directory)),

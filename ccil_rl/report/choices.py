@@ -1,0 +1,44 @@
+"""The development-seed choices behind the published rows: one line per axis of every selection record
+(``results/selection/<task>.json``, :mod:`ccil_rl.protocol.select`), each candidate's mean development return
+with the winner in bold, so a reader sees what was tried and by how much the winner won.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ccil_rl.report.markdown import Column, render
+
+
+def candidate_cell(candidate: dict, winner: bool) -> str:
+    """``option: mean`` (bold for the winner); the reason for an option this machine could not hold."""
+    option = " ".join(candidate["option"]) or "(as configured)"
+    if candidate.get("does_not_fit"):
+        return f"{option}: does not fit in memory"
+    text = f"{option}: {candidate['mean']:.4g}"
+    return f"**{text}**" if winner else text
+
+
+COLUMNS = [
+    Column("task", lambda row: row[0]),
+    Column("axis (judged by)", lambda row: f"{row[1]['axis']} ({row[1]['judge']})"),
+    Column("candidates: mean development return", lambda row: "; ".join(
+        candidate_cell(c, i == row[1]["winner"]) for i, c in enumerate(row[1]["candidates"]))),
+]
+
+
+def choices_table(directory: Path) -> list[str]:
+    """The table over ``directory/selection/*.json`` records that hold a protocol selection; [] when none does."""
+    rows = []
+    for path in sorted((directory / "selection").glob("*.json")):
+        record = json.loads(path.read_text()).get("protocol")
+        if record is None:
+            continue
+        rows += [(path.stem, axis) for axis in record["axes"]]
+    if not rows:
+        return []
+    seeds = sorted({tuple(json.loads(p.read_text())["protocol"]["development_seeds"])
+                    for p in (directory / "selection").glob("*.json") if "protocol" in json.loads(p.read_text())})
+    note = ("Development seeds " + " / ".join(", ".join(map(str, s)) for s in seeds) +
+            ", evaluation episodes offset away from every evaluation seed (docs/protocol.md); bold: the winner.")
+    return [*render(COLUMNS, rows), "", note]
