@@ -95,7 +95,9 @@ def projection(results_dir: Path) -> dict:
                      "projected_seed_s": seed, "projected_core_h": SEEDS * sum(seed.values()) / 3600,
                      "recorded_core_h": (lambda s: s / 3600 if s is not None else None)(
                          recorded_seconds(committed.get(row)))})
+    by_stage = {stage: SEEDS * sum(r["projected_seed_s"].get(stage, 0.0) for r in rows) / 3600 for stage in STAGES}
     return {"seeds": SEEDS, "rows": rows, "projected_core_h": sum(r["projected_core_h"] for r in rows),
+            "projected_core_h_by_stage": by_stage,
             "recorded_core_h": sum(r["recorded_core_h"] or 0.0 for r in rows),
             "rows_recorded": sum(r["recorded_core_h"] is not None for r in rows),
             "rows_without_a_measured_representative": missing}
@@ -108,6 +110,8 @@ def table(result: dict) -> str:
         lines.append(f"| {r['row']} | {r['representative']} | {r['projected_core_h']:.2f} | {recorded} |")
     lines.append(f"| **all {len(result['rows'])} rows** | | **{result['projected_core_h']:.1f}** | "
                  f"{result['recorded_core_h']:.1f} ({result['rows_recorded']} rows) |")
+    lines.append("\nBy stage: " + ", ".join(f"{stage} {hours:.1f}" for stage, hours in
+                                           sorted(result["projected_core_h_by_stage"].items(), key=lambda x: -x[1])))
     if result["rows_without_a_measured_representative"]:
         lines.append(f"\nNot projected (no side-by-side seed of their domain yet): "
                      f"{', '.join(result['rows_without_a_measured_representative'])}")

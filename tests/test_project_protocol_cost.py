@@ -44,6 +44,8 @@ def test_a_row_takes_its_representatives_measured_seed_scaled_stage_by_stage_by_
     assert rows["pendulum_disc"]["projected_seed_s"] == pytest.approx({"dynamics": 20.0, "policies": 300.0})
     assert rows["pendulum_disc"]["projected_core_h"] == pytest.approx(10 * 320.0 / 3600)
     assert rows["pendulum_cont"]["projected_seed_s"] == pytest.approx({"dynamics": 10.0, "policies": 100.0})
+    by_stage = projector.projection(results_dir)["projected_core_h_by_stage"]
+    assert by_stage["policies"] == pytest.approx(10 * (300.0 + 100.0 + 100.0) / 3600)  # f1tenth: the representative and by_stage["labels"] == 0.0
 
 
 def test_a_stage_the_row_never_recorded_is_scaled_by_the_totals_ratio(results_dir):
