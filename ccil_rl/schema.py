@@ -283,4 +283,5 @@ class Results(_Results, total=False):
     robustness: Robustness | None  # None when not measured; absent in older files
     timings_note: str  # a note on how timings_s was gathered, where it was merged by hand
     stage_parts_s: dict[str, dict[str, float]]  # stage -> part -> seconds summed over seeds (e.g. robustness)
+    cpu_timings_s: dict[str, float]  # stage -> the process's CPU seconds summed over seeds, and seeds_total
     protocol: ProtocolMark  # held-out runs only (docs/protocol.md)

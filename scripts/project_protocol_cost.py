@@ -10,7 +10,7 @@ earlier code version: the change of code comes from the representative, the row'
 demonstrations, label count) from the committed rows. Where a row or stage has no committed figure, the ratio of
 the two rows' committed totals stands in, and where the row has none at all, the representative's figures.
 A row whose committed results came from a held-out run of the protocol (a ``protocol`` mark naming its record)
-shows its recorded seconds beside the projection.
+shows its recorded seconds beside the projection: its CPU seconds where the run recorded them.
 
 ``python scripts/project_protocol_cost.py [--results results] [--out results/cost/protocol_projection.json]``
 """
@@ -73,9 +73,12 @@ def project_row(measured: dict[str, float], old_row: dict[str, float] | None,
 
 
 def recorded_seconds(results: dict | None) -> float | None:
-    """A held-out protocol row's recorded seconds over all its seeds; None for any other file."""
+    """A held-out protocol row's recorded seconds over all its seeds (CPU seconds where recorded, which a paused
+    or shared process does not inflate); None for any other file."""
     if not results or not (results.get("protocol") or {}).get("record"):
         return None
+    if "cpu_timings_s" in results:
+        return results["cpu_timings_s"]["seeds_total"]
     return sum(per_seed_stages(results).values()) * len(results["seeds"])
 
 

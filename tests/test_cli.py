@@ -83,6 +83,10 @@ def check_results(results: dict, task: str, seeds: list[int], episodes: int, met
     timings = results["timings_s"]
     for key in ("demos", "dynamics", "labels", "policies", "evaluation", "seeds_total", "total"):
         assert _is_number(timings[key]) and timings[key] >= 0, key
+    cpu = results["cpu_timings_s"]  # the stages' CPU seconds: what they cost, whatever else ran beside them
+    assert {"dynamics", "labels", "policies", "evaluation", "seeds_total"} <= set(cpu)
+    assert cpu["seeds_total"] == pytest.approx(sum(v for k, v in cpu.items() if k != "seeds_total"))
+    assert cpu["seeds_total"] > 0
 
 
 @pytest.mark.slow
@@ -99,8 +103,8 @@ def test_smoke_metaworld_reports_both_success_rates(tmp_path):
 
 
 def _comparable(results: dict) -> dict:
-    """The results without wall-clock timings."""
-    return {k: v for k, v in results.items() if k != "timings_s"}
+    """The results without their timings (wall-clock and CPU seconds)."""
+    return {k: v for k, v in results.items() if k not in ("timings_s", "cpu_timings_s")}
 
 
 def _smoke(task: str, run_dir: Path, *extra: str):
@@ -160,6 +164,7 @@ def test_pipeline_is_deterministic(smoke_cont, tmp_path):
     load = lambda d: json.loads((d / "seeds" / "seed1.json").read_text())
     first, second = load(smoke_cont["dir"]), load(other["dir"])
     assert first.pop("timings_s").keys() == second.pop("timings_s").keys()
+    assert first.pop("cpu_timings_s").keys() == second.pop("cpu_timings_s").keys()
     assert second == first
     assert first["environment"]["cpu"] == smoke_cont["results"]["environment"]["seed_cpus"]["1"]
     a, b = smoke_cont["results"], other["results"]

@@ -74,3 +74,11 @@ def test_only_a_held_out_protocol_row_shows_recorded_core_hours(results_dir):
 def test_a_results_folder_without_benchmarks_stops_with_one_line(tmp_path):
     with pytest.raises(SystemExit, match="--results: .* has no benchmarks/ folder"):
         projector.main(["--results", str(tmp_path)])
+
+
+def test_a_recorded_row_counts_its_cpu_seconds_where_it_has_them(results_dir):
+    held_out = {**_committed(10, dynamics=360.0, policies=3240.0), "protocol": {"record": "x"},
+                "cpu_timings_s": {"dynamics": 300.0, "policies": 1500.0, "seeds_total": 1800.0}}  # paused: wall > CPU
+    _write(results_dir / "pendulum_cont.json", held_out)
+    (row,) = [r for r in projector.projection(results_dir)["rows"] if r["row"] == "pendulum_cont"]
+    assert row["recorded_core_h"] == pytest.approx(0.5)

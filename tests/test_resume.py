@@ -101,7 +101,8 @@ def test_a_run_killed_in_every_stage_resumes_to_identical_results(uninterrupted,
     load = lambda d, name: json.loads((d / name).read_text())
     assert _comparable(load(run_dir, "results.json")) == _comparable(load(uninterrupted, "results.json"))
     a, b = load(run_dir, "seeds/seed0.json"), load(uninterrupted, "seeds/seed0.json")
-    a.pop("timings_s"), b.pop("timings_s")
+    for timings in ("timings_s", "cpu_timings_s"):
+        a.pop(timings), b.pop(timings)
     assert a == b
     for name in ("dynamics", "bc", "noisebc", "ccil"):
         sd1 = torch.load(run_dir / f"seed0_{name}.pt", weights_only=True)
@@ -128,7 +129,8 @@ def test_concurrent_jobs_on_one_run_directory_compute_each_seed_once(uninterrupt
         assert trained == 1, f"seed {seed} was trained {trained} times"
     seed0 = json.loads((run_dir / "seeds" / "seed0.json").read_text())
     reference = json.loads((uninterrupted / "seeds" / "seed0.json").read_text())
-    seed0.pop("timings_s"), reference.pop("timings_s")
+    for timings in ("timings_s", "cpu_timings_s"):
+        seed0.pop(timings), reference.pop(timings)
     assert seed0 == reference
 
 

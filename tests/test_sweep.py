@@ -81,7 +81,7 @@ def test_submitit_local_multirun_reports_a_failed_job_and_keeps_the_others(tmp_p
 
 def _figures(results: dict) -> dict:
     """What a sweep's aggregate reports, without the parts that name machines, jobs or seconds."""
-    return {k: v for k, v in results.items() if k not in ("environment", "timings_s", "jobs")}
+    return {k: v for k, v in results.items() if k not in ("environment", "timings_s", "cpu_timings_s", "jobs")}
 
 
 @pytest.mark.slow

@@ -277,3 +277,15 @@ def test_the_pipeline_runs_with_subnormals_flushed_and_leaves_the_setting_as_it_
     torch.set_flush_denormal(False)
     pipeline.run(None, "unused")
     assert seen == [True] and not denormals_flushed()
+
+
+def test_a_stage_timer_counts_a_paused_block_in_wall_seconds_but_not_in_cpu_seconds():
+    import time
+
+    from ccil_rl.run.timing import StageTimer
+
+    timer = StageTimer()
+    with timer("waiting"):
+        time.sleep(0.2)  # as a process stopped or waiting for its core: time passes, no CPU is spent
+    assert timer.seconds["waiting"] >= 0.2
+    assert timer.cpu_seconds["waiting"] < 0.5 * timer.seconds["waiting"]

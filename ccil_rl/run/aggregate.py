@@ -50,6 +50,19 @@ def stage_timings(per_seed: list[dict]) -> dict[str, float]:
     return timings
 
 
+def cpu_stage_timings(per_seed: list[dict]) -> dict[str, float] | None:
+    """Per-stage CPU seconds summed over seeds, with their sum ``seeds_total``; None unless every seed recorded
+    them (seeds finished before they were recorded carry wall-clock seconds only)."""
+    if not per_seed or any("cpu_timings_s" not in r for r in per_seed):
+        return None
+    timings: dict[str, float] = {}
+    for result in per_seed:
+        for key, value in result["cpu_timings_s"].items():
+            timings[key] = timings.get(key, 0.0) + value
+    timings["seeds_total"] = sum(timings.values())
+    return timings
+
+
 def stage_parts(per_seed: list[dict]) -> dict[str, dict[str, float]]:
     """Seconds of each stage's parts (``stage_parts_s`` of the seed records) summed over seeds."""
     parts: dict[str, dict[str, float]] = {}
@@ -131,6 +144,7 @@ def aggregate(cfg: DictConfig, task: TaskSpec, seeds: list[int], per_seed: list[
         "dynamics_selection": [{"seed": r["seed"], **r["dynamics_selection"]} for r in per_seed if "dynamics_selection" in r],
         "robustness": aggregate_robustness(per_seed),
         "timings_s": timings,
+        **({"cpu_timings_s": cpu} if (cpu := cpu_stage_timings(per_seed)) else {}),
         **({"stage_parts_s": parts} if (parts := stage_parts(per_seed)) else {}),
     }
 

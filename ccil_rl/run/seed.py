@@ -91,4 +91,5 @@ def run_seed(cfg: DictConfig, task: TaskSpec, demos: TensorDictBase, seed: int, 
                 result["labels"]["certificate"] = certificate
         result["stage_parts_s"] = {"robustness": dict(parts.seconds)}
     result["timings_s"] = dict(timer.seconds)
+    result["cpu_timings_s"] = dict(timer.cpu_seconds)
     return result

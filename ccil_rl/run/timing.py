@@ -10,18 +10,22 @@ T = TypeVar("T")
 
 
 class StageTimer:
-    """``with timer("labels"): ...`` adds the block's wall-clock seconds to ``timer.seconds["labels"]``."""
+    """``with timer("labels"): ...`` adds the block's wall-clock seconds to ``timer.seconds["labels"]`` and the
+    process's CPU seconds over the block (every thread's, so core-seconds) to ``timer.cpu_seconds["labels"]``. CPU
+    seconds are what a stage cost: a process paused or sharing its core takes longer, not more of them."""
 
     def __init__(self) -> None:
         self.seconds: dict[str, float] = defaultdict(float)
+        self.cpu_seconds: dict[str, float] = defaultdict(float)
 
     @contextmanager
     def __call__(self, part: str) -> Iterator[None]:
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.process_time()
         try:
             yield
         finally:
             self.seconds[part] += time.perf_counter() - start
+            self.cpu_seconds[part] += time.process_time() - cpu_start
 
     def timed(self, part: str, fn: Callable[..., T]) -> Callable[..., T]:
         """``fn`` with every call's time added to ``part``."""
