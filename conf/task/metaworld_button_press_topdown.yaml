@@ -7,6 +7,7 @@
 defaults:
   - override /dynamics: sampling
   - override /labels: backtrack
+  - override /protocol: metaworld
 
 task:
   name: metaworld_button_press_topdown

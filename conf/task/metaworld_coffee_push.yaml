@@ -7,6 +7,7 @@
 defaults:
   - override /dynamics: spectral
   - override /labels: backtrack
+  - override /protocol: metaworld
 
 task:
   name: metaworld_coffee_push

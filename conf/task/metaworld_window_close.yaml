@@ -9,6 +9,7 @@
 defaults:
   - override /dynamics: sampling
   - override /labels: backtrack
+  - override /protocol: metaworld
 
 task:
   name: metaworld_window_close
