@@ -94,10 +94,10 @@ def projection(results_dir: Path) -> dict:
             continue
         old = {name: per_seed_stages(committed[name]) if name in committed else None for name in (row, representative)}
         seed, how = project_row(side_by_side_seed(json.loads(bench.read_text())), old[row], old[representative])
+        recorded = recorded_seconds(committed.get(row))
         rows.append({"row": row, "representative": representative, "scaled": how,
                      "projected_seed_s": seed, "projected_core_h": SEEDS * sum(seed.values()) / 3600,
-                     "recorded_core_h": (lambda s: s / 3600 if s is not None else None)(
-                         recorded_seconds(committed.get(row)))})
+                     "recorded_core_h": None if recorded is None else recorded / 3600})
     by_stage = {stage: SEEDS * sum(r["projected_seed_s"].get(stage, 0.0) for r in rows) / 3600 for stage in STAGES}
     return {"seeds": SEEDS, "rows": rows, "projected_core_h": sum(r["projected_core_h"] for r in rows),
             "projected_core_h_by_stage": by_stage,

@@ -21,6 +21,7 @@ from torchrl.envs import EnvBase
 
 from ccil_rl.data.demos import NEXT_KEYS
 from ccil_rl.errors import DoesNotFitError
+from ccil_rl.labels.labeler import draws_per_transition
 
 COLLECTION_OVERHEAD = 2.6  # peak memory while collecting, over the rollout's bytes (measured on drone_hover)
 LABEL_OVERHEAD = 6.0  # peak memory while labelling and training on labels, over the label rows' bytes (drone_hover)
@@ -82,8 +83,7 @@ def label_count(transitions: int, lcfg) -> int:
     """Labels a run makes: one per labelled transition (all, or ``labels.max_transitions``), times
     ``labels.num_draws`` for DisturbedAction."""
     cap = lcfg.get("max_transitions")
-    draws = lcfg.num_draws if lcfg.mode == "disturbed_action" else 1
-    return min(transitions, cap if cap is not None else transitions) * draws
+    return min(transitions, cap if cap is not None else transitions) * draws_per_transition(lcfg.mode, lcfg.num_draws)
 
 
 def check_labels_fit(labels: int, obs_dim: int, action_dim: int, *, available: int | None) -> int:

@@ -123,7 +123,7 @@ class CorrectiveLabeler(TensorDictModuleBase):
             residual_fn = self.model.residual
         self.residual_fn = residual_fn
         self.mode, self.solver, self.init = mode, solver, init
-        self.num_draws = num_draws if mode == "disturbed_action" else 1
+        self.num_draws = draws_per_transition(mode, num_draws)
         self.action_noise = action_noise
         self.tolerance, self.max_iterations = tolerance, max_iterations
         self.max_distance, self.error_quantile = max_distance, error_quantile
@@ -232,6 +232,11 @@ class CorrectiveLabeler(TensorDictModuleBase):
         out["accepted"] = accepted
         out["source_index"] = torch.arange(obs.shape[0]).repeat_interleave(self.num_draws)
         return TensorDict(out, batch_size=[n])
+
+
+def draws_per_transition(mode: str, num_draws: int) -> int:
+    """Labels made per labelled transition: ``num_draws`` disturbed actions for DisturbedAction, one otherwise."""
+    return num_draws if mode == "disturbed_action" else 1
 
 
 def sampled_transitions(n: int, cap: int | None, seed: int) -> torch.Tensor | None:

@@ -29,16 +29,13 @@ COLUMNS = [
 
 def choices_table(directory: Path) -> list[str]:
     """The table over ``directory/selection/*.json`` records that hold a protocol selection; [] when none does."""
-    rows = []
-    for path in sorted((directory / "selection").glob("*.json")):
-        record = json.loads(path.read_text()).get("protocol")
-        if record is None:
-            continue
-        rows += [(path.stem, axis) for axis in record["axes"]]
+    records = {path.stem: json.loads(path.read_text()).get("protocol")
+               for path in sorted((directory / "selection").glob("*.json"))}
+    records = {name: record for name, record in records.items() if record is not None}
+    rows = [(name, axis) for name, record in records.items() for axis in record["axes"]]
     if not rows:
         return []
-    seeds = sorted({tuple(json.loads(p.read_text())["protocol"]["development_seeds"])
-                    for p in (directory / "selection").glob("*.json") if "protocol" in json.loads(p.read_text())})
+    seeds = sorted({tuple(record["development_seeds"]) for record in records.values()})
     note = ("Development seeds " + " / ".join(", ".join(map(str, s)) for s in seeds) +
             ", evaluation episodes offset away from every evaluation seed (docs/protocol.md); bold: the winner.")
     return [*render(COLUMNS, rows), "", note]

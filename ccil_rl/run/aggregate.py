@@ -40,12 +40,13 @@ def run_environment(per_seed: list[dict]) -> dict:
     return env
 
 
-def stage_timings(per_seed: list[dict]) -> dict[str, float]:
-    """Per-stage seconds summed over seeds (every stage present, 0 where it did not run), including seeds reused
-    from earlier runs, so they measure the compute behind the results rather than this run's time."""
+def stage_timings(per_seed: list[dict], field: str = "timings_s") -> dict[str, float]:
+    """Per-stage seconds (the seed records' ``field``) summed over seeds (every stage present, 0 where it did not
+    run), including seeds reused from earlier runs, so they measure the compute behind the results rather than this
+    run's time."""
     timings = dict.fromkeys(("dynamics", "labels", "policies", "evaluation"), 0.0)
     for result in per_seed:
-        for key, value in result["timings_s"].items():
+        for key, value in result[field].items():
             timings[key] = timings.get(key, 0.0) + value
     return timings
 
@@ -55,10 +56,7 @@ def cpu_stage_timings(per_seed: list[dict]) -> dict[str, float] | None:
     them (seeds finished before they were recorded carry wall-clock seconds only)."""
     if not per_seed or any("cpu_timings_s" not in r for r in per_seed):
         return None
-    timings: dict[str, float] = {}
-    for result in per_seed:
-        for key, value in result["cpu_timings_s"].items():
-            timings[key] = timings.get(key, 0.0) + value
+    timings = stage_timings(per_seed, "cpu_timings_s")
     timings["seeds_total"] = sum(timings.values())
     return timings
 
