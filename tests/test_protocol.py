@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from omegaconf import OmegaConf
 
 from ccil_rl.artifacts import write_json
 from ccil_rl.errors import ConfigError
@@ -163,6 +164,27 @@ def test_an_option_this_machine_cannot_hold_is_recorded_with_its_reason_and_neve
     assert noise["candidates"][1]["mean"] is None and "54.2 GiB" in noise["candidates"][1]["does_not_fit"]
 
 
+def test_a_selection_run_again_reuses_its_kept_finished_runs_and_reruns_any_that_differ(tmp_path):
+    axes = "protocol.candidates=[{name:noise,judge:noisebc,options:[['noisebc.sigma=0.1'],['noisebc.sigma=0.2']]}]"
+    overrides = ["task=pendulum_cont", "budget=smoke", axes]
+
+    def execute(cfg, run_dir):
+        seen.append(cfg.noisebc.sigma)
+        return {"config": OmegaConf.to_container(cfg, resolve=True),
+                "methods": {"noisebc": {"per_seed": [{"return_mean": cfg.noisebc.sigma}] * len(cfg.seeds)}}}
+    kept = tmp_path / "kept"
+    seen: list = []
+    first = select(overrides, tmp_path / "runs", say=lambda m: None, execute=execute, finished=kept)
+    assert seen == [0.1, 0.2] and sorted(p.name for p in kept.iterdir()) == ["noise-0.json", "noise-1.json"]
+    seen.clear()  # the run folders are lost; the kept copies are not
+    again = select(overrides, tmp_path / "elsewhere", say=lambda m: None, execute=execute, finished=kept)
+    assert seen == [] and again["axes"] == first["axes"]
+    seen.clear()  # one kept run is of other settings: that one runs again
+    (kept / "noise-1.json").write_text((kept / "noise-0.json").read_text())
+    select(overrides, tmp_path / "runs", say=lambda m: None, execute=execute, finished=kept)
+    assert seen == [0.2]
+
+
 def test_a_real_selection_writes_a_record_that_the_held_out_guard_accepts(tmp_path):
     axes = "protocol.candidates=[{name:noise,judge:noisebc,options:[['noisebc.sigma=0.01'],['noisebc.sigma=0.1']]}]"
     records = tmp_path / "records"
@@ -180,6 +202,7 @@ def test_a_real_selection_writes_a_record_that_the_held_out_guard_accepts(tmp_pa
     held_out = compose_config(["task=pendulum_cont", "budget=smoke", "budget.eval_episodes=2",
                                "budget.max_policy_steps=5", *chosen, f"protocol.records={records}"])
     assert result_settings(held_out) == record["settings"]
+    assert not (records / "in-progress" / "pendulum_cont").exists()  # the kept runs went with the record
 
 
 @pytest.mark.parametrize("path", sorted(DEFAULT_RECORDS.glob("*.json")), ids=lambda p: p.stem)

@@ -39,8 +39,12 @@ def _flatten(value: Any, prefix: str, out: dict[str, Any]) -> None:
         out[prefix] = value
 
 
-def result_settings(cfg: DictConfig) -> dict[str, Any]:
-    """The fields of ``cfg`` that change results, flattened to dotted paths, without the measurement fields."""
+_ABSENT = object()
+
+
+def result_settings(cfg: DictConfig, skip_absent: bool = False) -> dict[str, Any]:
+    """The fields of ``cfg`` that change results, flattened to dotted paths, without the measurement fields
+    (``skip_absent``: leave out the fields ``cfg`` does not have, as a config saved before they existed)."""
     from ccil_rl.config import Config
     from ccil_rl.config_fields import walk
 
@@ -48,7 +52,11 @@ def result_settings(cfg: DictConfig) -> dict[str, Any]:
     for entry in walk(Config):
         if entry.is_group or not entry.affects_results or _measured(entry.path):
             continue
-        value = OmegaConf.select(cfg, entry.path)
+        value = OmegaConf.select(cfg, entry.path, default=_ABSENT)
+        if value is _ABSENT:
+            if skip_absent:
+                continue
+            value = None
         _flatten(OmegaConf.to_container(value, resolve=True) if OmegaConf.is_config(value) else value, entry.path, flat)
     return flat
 
@@ -66,6 +74,17 @@ def recorded_settings(record: dict) -> dict[str, Any]:
         if entry.path not in settings and not any(k.startswith(entry.path + ".") for k in settings):
             _flatten(entry.earlier, entry.path, settings)
     return settings
+
+
+def same_development_run(saved: dict, cfg: DictConfig, judge: str) -> bool:
+    """Whether ``saved`` (a finished run's ``results.json``) is the run ``cfg`` asks for: the same settings (fields
+    added since it ran at their ``earlier`` value), seeds, evaluation episodes and seed offset, with ``judge``
+    trained."""
+    config = OmegaConf.create(saved["config"])
+    measured = ("seeds", "budget.eval_episodes", "eval.seed_offset")
+    return (judge in saved.get("methods", {})
+            and all(OmegaConf.select(config, f, default=_ABSENT) == OmegaConf.select(cfg, f) for f in measured)
+            and recorded_settings({"settings": result_settings(config, skip_absent=True)}) == result_settings(cfg))
 
 
 def _measured(path: str) -> bool:

@@ -7,7 +7,9 @@ the earlier axes fixed; the option of highest mean development return wins (the 
 that composes to a run already made for the same judge (the task's own label type; an earlier axis' winner, as
 the scaler axis' first option) reuses that run's figures, its record saying which (``same_as``: "axis/index"). An
 option whose data this machine's memory cannot hold (:class:`~ccil_rl.errors.DoesNotFitError`, raised before
-anything trains) is recorded with the reason (``does_not_fit``) and cannot win. The runs
+anything trains) is recorded with the reason (``does_not_fit``) and cannot win. Each finished candidate run's
+``results.json`` is kept in ``results/selection/in-progress/<task>[-<data>]/`` until the record is written, and
+reused when it is the same run, so a selection survives the loss of its run folders. The runs
 share one ``shared_cache``: the demonstrations are collected once and each seed's dynamics model is trained once
 for every labels candidate. The record goes to ``results/selection/<task>[-<data>].json`` under ``protocol``
 (other keys of an existing record, e.g. the D.3 dynamics choice, are kept); the winners' settings then go into
@@ -18,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import shutil
 import statistics
 import sys
 from pathlib import Path
@@ -29,7 +32,7 @@ from ccil_rl.artifacts import read_json, write_json
 from ccil_rl.config import compose_config
 from ccil_rl.errors import DoesNotFitError
 from ccil_rl.protocol.candidates import Axis, axes_from_config
-from ccil_rl.protocol.record import ROOT, record_path, result_settings
+from ccil_rl.protocol.record import ROOT, record_path, result_settings, same_development_run
 from ccil_rl.run import run
 from ccil_rl.run.aggregate import environment_info
 
@@ -47,9 +50,24 @@ def development_return(results: dict, judge: str) -> list[float]:
     return [seed["return_mean"] for seed in results["methods"][judge]["per_seed"]]
 
 
+def finished_or_run(cfg: DictConfig, run_dir: Path, judge: str, finished: Path | None,
+                    execute: Callable[[DictConfig, Path], dict]) -> dict:
+    """The results of candidate run ``cfg``: the copy kept in ``finished`` when it is that very run, else
+    ``execute``'s, then kept there, so that a selection whose run folders are lost resumes from the kept copies."""
+    kept = read_json(finished) if finished is not None else None
+    if kept is not None and same_development_run(kept, cfg, judge):
+        return kept
+    results = execute(cfg, run_dir)
+    if finished is not None:
+        write_json(finished, results)
+    return results
+
+
 def select(overrides: list[str], runs: Path, say: Callable[[str], None] = print,
-           execute: Callable[[DictConfig, Path], dict] = run) -> dict:
-    """Decide every axis for ``overrides`` (the task and anything fixed beforehand); return the record."""
+           execute: Callable[[DictConfig, Path], dict] = run, finished: Path | None = None) -> dict:
+    """Decide every axis for ``overrides`` (the task and anything fixed beforehand); return the record.
+    ``finished``: a folder keeping each finished candidate run's results (``<axis>-<index>.json``), reused when
+    the selection runs again."""
     base = compose_config(overrides)
     axes: list[Axis] = axes_from_config(base.protocol.candidates)
     development = development_overrides(base, runs / "shared")
@@ -67,7 +85,9 @@ def select(overrides: list[str], runs: Path, say: Callable[[str], None] = print,
                 continue
             say(f"{axis.name} {index + 1}/{len(axis.options)}: {' '.join(option) or '(as configured)'}")
             try:
-                per_seed = development_return(execute(cfg, runs / axis.name / str(index)), axis.judge)
+                kept = None if finished is None else finished / f"{axis.name}-{index}.json"
+                results = finished_or_run(cfg, runs / axis.name / str(index), axis.judge, kept, execute)
+                per_seed = development_return(results, axis.judge)
             except DoesNotFitError as err:  # this machine cannot hold it: recorded, never a winner
                 scores.append({"option": list(option), "per_seed": None, "mean": None, "std": None, "same_as": None,
                                "does_not_fit": str(err)})
@@ -103,9 +123,13 @@ def main(argv: list[str] | None = None) -> int:
     logging.getLogger("torchrl").setLevel(logging.WARNING)
     cfg = compose_config(args.overrides)
     runs = args.runs or ROOT / "runs" / "selection" / Path(record_path(cfg)).stem
-    record = select(args.overrides, runs, say=lambda m: print(f"[select {cfg.task.name}] {m}", file=sys.stderr))
     path = record_path(cfg)
+    finished = path.parent / "in-progress" / path.stem
+    record = select(args.overrides, runs, say=lambda m: print(f"[select {cfg.task.name}] {m}", file=sys.stderr),
+                    finished=finished)
     write_json(path, {**(read_json(path) or {}), "protocol": record})
+    if finished.exists():
+        shutil.rmtree(finished)  # the record holds the same figures
     print(f"wrote {path}; set in conf/task/{cfg.task.name}.yaml: {' '.join(record['chosen_overrides']) or 'nothing'}")
     return 0
 
