@@ -9,16 +9,19 @@ where ``old`` is the per-seed stage time both rows' committed results (``results
 earlier code version: the change of code comes from the representative, the row's own size (episode length,
 demonstrations, label count) from the committed rows. Where a row or stage has no committed figure, the ratio of
 the two rows' committed totals stands in, and where the row has none at all, the representative's figures.
-A row whose committed results came from a held-out run of the protocol (a ``protocol`` mark naming its record)
+The ratios come from the rows as committed at ``--rows-at`` (default :data:`BEFORE_THE_RERUN`, the last revision
+before a held-out row of the protocol replaced one), so the projection stays what it was as the rerun's rows land.
+A row whose current results came from a held-out run of the protocol (a ``protocol`` mark naming its record)
 shows its recorded seconds beside the projection: its CPU seconds where the run recorded them.
 
-``python scripts/project_protocol_cost.py [--results results] [--out results/cost/protocol_projection.json]``
+``python scripts/project_protocol_cost.py [--results results] [--rows-at REV] [--out results/cost/protocol_projection.json]``
 """
 from __future__ import annotations
 
 import argparse
 import importlib
 import json
+import subprocess
 import sys
 from pathlib import Path
 
@@ -28,6 +31,8 @@ SEEDS = 10
 # the row whose side-by-side seed stands for each domain (f1tenth: the nearest measured, a torch simulator)
 REPRESENTATIVES = {"pendulum": "pendulum_cont", "drone": "drone_flythrough", "mujoco": "hopper-d4rl_paper",
                    "metaworld": "metaworld_drawer_close", "f1tenth": "pendulum_cont"}
+# the committed rows the ratios come from: the last revision before the rerun's first held-out row replaced one
+BEFORE_THE_RERUN = "9ef79a7"
 # the protocol's rows besides one per task: the paper's own demonstrations
 DATA_ROWS = ("hopper-d4rl_paper", "walker2d-d4rl_paper")
 
@@ -82,8 +87,28 @@ def recorded_seconds(results: dict | None) -> float | None:
     return sum(per_seed_stages(results).values()) * len(results["seeds"])
 
 
-def projection(results_dir: Path) -> dict:
-    committed = {path.stem: json.loads(path.read_text()) for path in results_dir.glob("*.json")}
+def committed_rows(results_dir: Path) -> dict[str, dict]:
+    """The results files now in ``results_dir``, by row."""
+    return {path.stem: json.loads(path.read_text()) for path in results_dir.glob("*.json")}
+
+
+def committed_rows_at(revision: str, results_dir: Path) -> dict[str, dict]:
+    """The results files of ``results_dir`` as committed at git ``revision``; one line when git cannot give them."""
+    def git(*args: str) -> str:
+        proc = subprocess.run(["git", *args], cwd=results_dir, capture_output=True, text=True)
+        if proc.returncode != 0:
+            sys.exit(f"error: --rows-at: git cannot read {revision!r} ({proc.stderr.strip().splitlines()[-1]})")
+        return proc.stdout
+    prefix = git("rev-parse", "--show-prefix").strip()
+    names = [n for n in git("ls-tree", "--full-tree", "--name-only", f"{revision}:{prefix}").split() if n.endswith(".json")]
+    return {Path(n).stem: json.loads(git("show", f"{revision}:{prefix}{n}")) for n in names}
+
+
+def projection(results_dir: Path, scaled_by: dict[str, dict] | None = None) -> dict:
+    """The projection of every row; ``scaled_by``: the committed rows the ratios come from (default: those now in
+    ``results_dir``)."""
+    current = committed_rows(results_dir)
+    committed = current if scaled_by is None else scaled_by
     benchmarks = results_dir / "benchmarks"
     rows, missing = [], []
     for row, domain in protocol_rows().items():
@@ -94,7 +119,7 @@ def projection(results_dir: Path) -> dict:
             continue
         old = {name: per_seed_stages(committed[name]) if name in committed else None for name in (row, representative)}
         seed, how = project_row(side_by_side_seed(json.loads(bench.read_text())), old[row], old[representative])
-        recorded = recorded_seconds(committed.get(row))
+        recorded = recorded_seconds(current.get(row))
         rows.append({"row": row, "representative": representative, "scaled": how,
                      "projected_seed_s": seed, "projected_core_h": SEEDS * sum(seed.values()) / 3600,
                      "recorded_core_h": None if recorded is None else recorded / 3600})
@@ -124,11 +149,13 @@ def table(result: dict) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--results", type=Path, default=Path("results"))
+    parser.add_argument("--rows-at", default=BEFORE_THE_RERUN,
+                        help="git revision of the committed rows the ratios come from (default: %(default)s)")
     parser.add_argument("--out", type=Path, default=None, help="where to write the projection as JSON")
     args = parser.parse_args(argv)
     if not (args.results / "benchmarks").is_dir():
         sys.exit(f"error: --results: {args.results} has no benchmarks/ folder")
-    result = projection(args.results)
+    result = {"rows_at": args.rows_at, **projection(args.results, committed_rows_at(args.rows_at, args.results))}
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result, indent=1) + "\n")

@@ -71,6 +71,17 @@ def test_only_a_held_out_protocol_row_shows_recorded_core_hours(results_dir):
     assert row["recorded_core_h"] == pytest.approx(1.0) and result["rows_recorded"] == 1
 
 
+def test_the_ratios_come_from_the_rows_given_so_a_replaced_row_does_not_move_the_projection(results_dir):
+    before = projector.committed_rows(results_dir)
+    first = projector.projection(results_dir)
+    held_out = {**_committed(10, dynamics=90.0, policies=2000.0), "protocol": {"record": "x"}}  # other settings
+    _write(results_dir / "pendulum_cont.json", held_out)
+    again = projector.projection(results_dir, scaled_by=before)
+    assert again["projected_core_h"] == pytest.approx(first["projected_core_h"])
+    assert projector.projection(results_dir)["projected_core_h"] != pytest.approx(first["projected_core_h"])
+    assert again["rows_recorded"] == 1  # the recorded column reads the rows as they are now
+
+
 def test_a_results_folder_without_benchmarks_stops_with_one_line(tmp_path):
     with pytest.raises(SystemExit, match="--results: .* has no benchmarks/ folder"):
         projector.main(["--results", str(tmp_path)])
