@@ -147,6 +147,19 @@ def test_success_at_the_last_step_is_reported_where_measured(workspace):
         "Expert 0%, BC 25%, NoiseBC 50%, CCIL 75%."]
 
 
+def test_the_label_table_gives_the_oracle_error_as_a_share_of_the_distance(workspace):
+    from ccil_rl.report.tables import label_table
+    results, _ = workspace
+    loaded = report.load_results(results)
+    header, _, *rows = label_table({"pendulum_cont": loaded["pendulum_cont"], "f1tenth": loaded["f1tenth"]})[2:]
+    share = header.split(" | ").index("oracle error ÷ distance")
+    labels = loaded["pendulum_cont"]["labels"]
+    distance = sum(p["distance_mean"] for p in labels["per_seed"]) / len(labels["per_seed"])
+    cells = {row.split(" | ")[0].strip("| "): row.split(" | ")[share] for row in rows}
+    assert cells["pendulum_cont"] == f"{labels['oracle_label_error_mean'] / distance:.2f}"
+    assert cells["f1tenth"] == "–"  # no simulator to ask: no oracle error
+
+
 def test_provenance_names_each_machine_with_its_seeds_when_seeds_ran_on_several(workspace):
     results, _ = workspace
     r = report.load_results(results)["pendulum_cont"]

@@ -29,9 +29,20 @@ def _oracle_cell(r: Results) -> str:
     return f"{oracle:.2e}, {sum(p90) / len(p90):.2e}" if oracle is not None and p90 else "–"
 
 
-def _distance_cell(r: Results) -> str:
+def _mean_distance(r: Results) -> float:
     per = r["labels"].get("per_seed", [])
-    return f"{sum(p['distance_mean'] or 0 for p in per) / max(1, len(per)):.2e}"
+    return sum(p["distance_mean"] or 0 for p in per) / max(1, len(per))
+
+
+def _distance_cell(r: Results) -> str:
+    return f"{_mean_distance(r):.2e}"
+
+
+def _error_share_cell(r: Results) -> str:
+    """The oracle label error as a share of the label's distance: near 1 or above, a label misses its target by
+    about as much as it moved from the expert's state (no net correction); well below 1, the labels correct."""
+    oracle, distance = r["labels"].get("oracle_label_error_mean"), _mean_distance(r)
+    return f"{oracle / distance:.2f}" if oracle is not None and distance > 0 else "–"
 
 
 def _dynamics_cell(key: str, spec: str, r: Results) -> str:
@@ -45,14 +56,21 @@ LABEL_COLUMNS: list[Column[Results]] = [
     Column("labels accepted / generated", lambda r: f"{r['labels']['accepted']} / {r['labels']['generated']}"),
     Column("mean distance to expert state", _distance_cell),
     Column("oracle label error (mean, p90)", _oracle_cell),
+    Column("oracle error ÷ distance", _error_share_cell),
     Column("model validation error ε", partial(_dynamics_cell, "validation_error_mean", ".2e")),
     Column("local ‖∂f̂/∂s‖", partial(_dynamics_cell, "local_lipschitz_mean", ".3f")),
 ]
 
 
+LABEL_INTRO = (
+    "Oracle label error: how far a label's true next state (from the simulator) lands from its target. Divided by "
+    "the label's distance to its expert state: near 1 or above, the label misses its target by about as much as it "
+    "moved from the expert's state, so it brings no net correction; well below 1, it corrects.")
+
+
 def label_table(results: dict[str, Results]) -> list[str]:
     """Per task: the labels accepted, how far and how wrong they are, and the dynamics model's figures."""
-    return render(LABEL_COLUMNS, results.values())
+    return [LABEL_INTRO, "", *render(LABEL_COLUMNS, results.values())]
 
 
 # -------------------------------------------------------------------------------------- robustness
