@@ -177,8 +177,10 @@ def test_a_selection_run_again_reuses_its_kept_finished_runs_and_reruns_any_that
     first = select(overrides, tmp_path / "runs", say=lambda m: None, execute=execute, finished=kept)
     assert seen == [0.1, 0.2] and sorted(p.name for p in kept.iterdir()) == ["noise-0.json", "noise-1.json"]
     seen.clear()  # the run folders are lost; the kept copies are not
-    again = select(overrides, tmp_path / "elsewhere", say=lambda m: None, execute=execute, finished=kept)
+    said: list = []
+    again = select(overrides, tmp_path / "elsewhere", say=said.append, execute=execute, finished=kept)
     assert seen == [] and again["axes"] == first["axes"]
+    assert sum(m.endswith("from its kept run") for m in said) == 2
     seen.clear()  # one kept run is of other settings: that one runs again
     (kept / "noise-1.json").write_text((kept / "noise-0.json").read_text())
     select(overrides, tmp_path / "runs", say=lambda m: None, execute=execute, finished=kept)

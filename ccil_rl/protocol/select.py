@@ -51,16 +51,16 @@ def development_return(results: dict, judge: str) -> list[float]:
 
 
 def finished_or_run(cfg: DictConfig, run_dir: Path, judge: str, finished: Path | None,
-                    execute: Callable[[DictConfig, Path], dict]) -> dict:
-    """The results of candidate run ``cfg``: the copy kept in ``finished`` when it is that very run, else
-    ``execute``'s, then kept there, so that a selection whose run folders are lost resumes from the kept copies."""
+                    execute: Callable[[DictConfig, Path], dict]) -> tuple[dict, bool]:
+    """The results of candidate run ``cfg`` and whether they are the copy kept in ``finished`` (when it is that very
+    run); else ``execute``'s, then kept there, so that a selection whose run folders are lost resumes from them."""
     kept = read_json(finished) if finished is not None else None
     if kept is not None and same_development_run(kept, cfg, judge):
-        return kept
+        return kept, True
     results = execute(cfg, run_dir)
     if finished is not None:
         write_json(finished, results)
-    return results
+    return results, False
 
 
 def select(overrides: list[str], runs: Path, say: Callable[[str], None] = print,
@@ -86,7 +86,7 @@ def select(overrides: list[str], runs: Path, say: Callable[[str], None] = print,
             say(f"{axis.name} {index + 1}/{len(axis.options)}: {' '.join(option) or '(as configured)'}")
             try:
                 kept = None if finished is None else finished / f"{axis.name}-{index}.json"
-                results = finished_or_run(cfg, runs / axis.name / str(index), axis.judge, kept, execute)
+                results, reused = finished_or_run(cfg, runs / axis.name / str(index), axis.judge, kept, execute)
                 per_seed = development_return(results, axis.judge)
             except DoesNotFitError as err:  # this machine cannot hold it: recorded, never a winner
                 scores.append({"option": list(option), "per_seed": None, "mean": None, "std": None, "same_as": None,
@@ -97,7 +97,7 @@ def select(overrides: list[str], runs: Path, say: Callable[[str], None] = print,
                            "std": statistics.stdev(per_seed) if len(per_seed) > 1 else 0.0, "same_as": None})
             already_run[key] = (f"{axis.name}/{index}", scores[-1])
             say(f"{axis.name} {index + 1}/{len(axis.options)}: mean development return {scores[-1]['mean']:.4g} "
-                f"(per seed {', '.join(f'{r:.4g}' for r in per_seed)})")
+                f"(per seed {', '.join(f'{r:.4g}' for r in per_seed)}){' from its kept run' if reused else ''}")
         feasible = [i for i, score in enumerate(scores) if score["mean"] is not None]
         if not feasible:
             raise DoesNotFitError(f"protocol.candidates: no option of axis '{axis.name}' fits this machine's memory")
