@@ -97,7 +97,8 @@ def committed_rows_at(revision: str, results_dir: Path) -> dict[str, dict]:
     def git(*args: str) -> str:
         proc = subprocess.run(["git", *args], cwd=results_dir, capture_output=True, text=True)
         if proc.returncode != 0:
-            sys.exit(f"error: --rows-at: git cannot read {revision!r} ({proc.stderr.strip().splitlines()[-1]})")
+            reason = (proc.stderr.strip().splitlines() or [f"exit status {proc.returncode}"])[-1]
+            sys.exit(f"error: --rows-at: git cannot read {revision!r} ({reason})")
         return proc.stdout
     prefix = git("rev-parse", "--show-prefix").strip()
     names = [n for n in git("ls-tree", "--full-tree", "--name-only", f"{revision}:{prefix}").split() if n.endswith(".json")]

@@ -50,16 +50,16 @@ def development_return(results: dict, judge: str) -> list[float]:
     return [seed["return_mean"] for seed in results["methods"][judge]["per_seed"]]
 
 
-def finished_or_run(cfg: DictConfig, run_dir: Path, judge: str, finished: Path | None,
+def finished_or_run(cfg: DictConfig, run_dir: Path, judge: str, kept: Path | None,
                     execute: Callable[[DictConfig, Path], dict]) -> tuple[dict, bool]:
-    """The results of candidate run ``cfg`` and whether they are the copy kept in ``finished`` (when it is that very
+    """The results of candidate run ``cfg`` and whether they are the copy kept at ``kept`` (when it is that very
     run); else ``execute``'s, then kept there, so that a selection whose run folders are lost resumes from them."""
-    kept = read_json(finished) if finished is not None else None
-    if kept is not None and same_development_run(kept, cfg, judge):
-        return kept, True
+    copy = read_json(kept) if kept is not None else None
+    if copy is not None and same_development_run(copy, cfg, judge):
+        return copy, True
     results = execute(cfg, run_dir)
-    if finished is not None:
-        write_json(finished, results)
+    if kept is not None:
+        write_json(kept, results)
     return results, False
 
 
