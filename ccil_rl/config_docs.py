@@ -36,7 +36,8 @@ _INTRO = """# Configuration
 
 Every field of the schema (`ccil_rl/config.py`), set on the command line as `group.field=value`
 (`python -m ccil_rl --cfg job` prints a composed config). *Default* is the schema's: `conf/config.yaml` composes
-`{choices}` over it, and a task's YAML (`conf/task/<name>.yaml`) sets its own values. *Allowed values* is the check
+`{choices}` over it, a task's YAML (`conf/task/<name>.yaml`) sets its own values, and `conf/task_data/<task>_<data>.yaml`
+a task's values on another data source. *Allowed values* is the check
 `validate_config` applies (a one-line error naming the field otherwise), or the field's type where any value of it
 goes; checks that relate several fields are stated in the fields' docs. *Affects results* says whether the field
 is part of the config hash that finished seeds are cached under (`ccil_rl/run/cache.py`): changing a field marked
@@ -46,9 +47,9 @@ is part of the config hash that finished seeds are cached under (`ccil_rl/run/ca
 
 def default_choices() -> str:
     """The group choices of ``conf/config.yaml``'s defaults list, as command-line overrides."""
-    defaults = OmegaConf.load(ROOT / "conf" / "config.yaml").defaults
+    defaults = OmegaConf.to_container(OmegaConf.load(ROOT / "conf" / "config.yaml").defaults, resolve=False)
     return " ".join(f"{group}={choice}" for item in defaults if not isinstance(item, str)
-                    for group, choice in item.items() if "/" not in group)
+                    for group, choice in item.items() if "/" not in group and not group.startswith("optional "))
 
 
 def type_phrase(hint: Any, plural: bool = False) -> str:

@@ -8,6 +8,7 @@ defaults:
   - protocol: default  # before the task, so that a task's YAML can choose or replace its candidate set
   - task: pendulum_cont
   - data: expert  # after the task, so that data=minari can choose task=gym
+  - optional task_data: ${task}_${data}  # a selection's winners for one task on another data source (conf/task_data/)
   - budget: default
   - override hydra/launcher: parallel  # --multirun jobs in parallel processes; see conf/hydra/launcher for clusters
   - _self_

@@ -214,7 +214,8 @@ def test_each_task_config_holds_the_settings_its_record_chose(path):
         pytest.skip(f"{path.name} holds no protocol selection (a dynamics choice only)")
     cfg = compose_config(record["overrides"])
     assert result_settings(cfg) == recorded_settings(record), \
-        f"conf/task/{cfg.task.name}.yaml does not hold the winners {record['chosen_overrides']} of {path.name}"
+        f"conf/task/{cfg.task.name}.yaml (or conf/task_data/ for another data source) does not hold the winners "\
+        f"{record['chosen_overrides']} of {path.name}"
 
 
 def test_runs_sharing_a_cache_train_each_dynamics_model_once_and_get_the_same_figures(tmp_path):
