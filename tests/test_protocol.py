@@ -234,6 +234,23 @@ def test_runs_sharing_a_cache_train_each_dynamics_model_once_and_get_the_same_fi
     assert second["methods"] == alone["methods"] and second["labels"] == alone["labels"]
 
 
+def test_the_label_type_shares_a_fixed_dynamics_model_and_keys_a_bound_selection(tmp_path):
+    import torch
+    from tensordict import TensorDict
+
+    from ccil_rl.run.cache import SeedCache, dynamics_store
+
+    def folder(*overrides):
+        cfg = compose_config(["task=pendulum_cont", "budget=smoke", f"shared_cache={tmp_path}", *overrides])
+        return dynamics_store(cfg, demos, 0, SeedCache(None)).directory
+
+    demos = TensorDict({"observation": torch.zeros(4, 3), "action": torch.zeros(4, 1), "episode": torch.zeros(4),
+                        ("next", "observation"): torch.zeros(4, 3)}, batch_size=[4])
+    assert folder("labels=backtrack") == folder("labels=disturbed_action")
+    assert folder("dynamics=bound_selection", "labels=backtrack") != folder("dynamics=bound_selection",
+                                                                            "labels=disturbed_action")
+
+
 @pytest.mark.parametrize("task", ["drone_hover", "drone_circle", "drone_flythrough"])
 def test_a_task_config_can_declare_its_own_candidate_set(task):
     from ccil_rl.protocol import axes_from_config

@@ -117,7 +117,9 @@ def dynamics_store(cfg: DictConfig, demos: TensorDictBase, seed: int, cache: See
     if not cfg.shared_cache:
         return cache
     settings = {key: OmegaConf.to_container(cfg[key], resolve=True) for key in ("task", "data", "dynamics")}
-    settings.update(labels_mode=cfg.labels.mode, demos=cfg.budget.demos, max_episode_steps=cfg.budget.max_episode_steps,
+    settings.update(demos=cfg.budget.demos, max_episode_steps=cfg.budget.max_episode_steps,
                     max_dynamics_steps=cfg.budget.max_dynamics_steps)
+    if cfg.dynamics.selection.mode == "bound":  # the candidates are ranked by the bound of this label type
+        settings["labels_mode"] = cfg.labels.mode
     return SeedCache(Path(cfg.shared_cache) / f"dynamics-{short_hash(settings)}-{fingerprint(demos)}" / f"seed{seed}")
 
