@@ -94,6 +94,6 @@ def regenerate_saved_labels(run_dir: Path, cfg: DictConfig, task: TaskSpec, demo
         raise SavedRunError(f"{seed_file} not found: the seed's recorded labels are needed to check the regenerated ones")
     model = load_saved_dynamics(Path(run_dir) / f"seed{seed}_dynamics.pt", cfg, task)
     labels, stats = generate_labels(demos, cfg.labels, task, model=model, seed=seed,
-                                    error_transitions=cfg.budget.get("max_label_error_transitions"))
+                                    error_transitions=cfg.budget.max_label_error_transitions)
     check_regenerated_labels(json.loads(seed_file.read_text())["labels"], stats, seed)
     return labels

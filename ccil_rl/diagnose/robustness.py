@@ -65,7 +65,7 @@ def main(args: argparse.Namespace) -> None:
         if dynamics_file.exists() and cfg.labels.dynamics == "learned":
             model = load_saved_dynamics(dynamics_file, cfg, task)
             labels, stats = generate_labels(demos, cfg.labels, task, model=model, seed=seed,
-                                    error_transitions=cfg.budget.get("max_label_error_transitions"))
+                                    error_transitions=cfg.budget.max_label_error_transitions)
             try:
                 check_regenerated_labels(results["labels"]["per_seed"][results["seeds"].index(seed)], stats, seed)
             except SavedRunError as err:

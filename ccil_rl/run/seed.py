@@ -60,7 +60,7 @@ def run_seed(cfg: DictConfig, task: TaskSpec, demos: TensorDictBase, seed: int, 
         with timer("labels"):
             labels, result["labels"] = cache.get_or_compute_labels(
                 lambda: stages.generate_labels(demos, cfg.labels, task, model=model, seed=seed,
-                                               error_transitions=cfg.budget.get("max_label_error_transitions")))
+                                               error_transitions=cfg.budget.max_label_error_transitions))
     policies, steps = {}, {}
     for method in cfg.methods:
         log(f"training {method}")
