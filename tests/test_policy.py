@@ -132,7 +132,9 @@ def test_release_policy_class_is_the_default_and_recorded():
 def test_bc_at_the_paper_budget_fits_drone_hover_demonstrations():
     """The drone experts' actions span ~2% of the box: BC at the release's 20 epochs must still fit them
     (R² ≥ 0.95 on a random tenth of the steps held back; scaled from the box it was below zero)."""
-    cfg = compose_cfg("task=drone_hover", "budget=paper", "progress=false", "logger.backend=none")
+    # the release's 5 demonstrations at its own execution noise, whatever the task's selection chose
+    cfg = compose_cfg("task=drone_hover", "budget=paper", "task.demos=5", "task.actuation_noise_rpm=null",
+                      "progress=false", "logger.backend=none")
     task = get_task("drone_hover")
     demos = prepare_demonstrations(cfg, task)
     held = torch.randperm(demos.shape[0], generator=torch.Generator().manual_seed(0)) < demos.shape[0] // 10
