@@ -21,7 +21,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from ccil_rl.data.memory import rollout_bytes_per_step
 from ccil_rl.evaluation import episode_figures, evaluate_policy
 from ccil_rl.task_spec import TaskSpec
-from ccil_rl.transforms import EvalPerturbation, StateKick, kick_qvel, kick_state
+from ccil_rl.transforms import EvalPerturbation, StateKick, kick_qvel, kick_state, reset_rows
 
 ROLLOUT_BYTES = 1 << 30  # the most one blocked env's rollout may hold; more blocks are split over several envs
 
@@ -108,8 +108,8 @@ class BlockedPerturbation(Transform):
 
 
 class BlockedKick(Transform):
-    """:class:`~ccil_rl.transforms.StateKick` per block: block ``b`` is kicked by ``magnitudes[b]`` after the
-    ``at_steps[b]``-th step since the last reset that touched it, from its own generator seeded ``seed``."""
+    """:class:`~ccil_rl.transforms.StateKick` per block: each row of block ``b`` is kicked by ``magnitudes[b]``
+    after the ``at_steps[b]``-th step since its own last reset, from the block's generator seeded ``seed``."""
 
     def __init__(self, magnitudes: Sequence[float], at_steps: Sequence[int], velocity: Sequence[int] | str,
                  episodes: int, *, seed: int = 0) -> None:
@@ -118,26 +118,35 @@ class BlockedKick(Transform):
         self.magnitudes, self.at_steps = [float(m) for m in magnitudes], [int(s) for s in at_steps]
         self.velocity = velocity if isinstance(velocity, str) else list(velocity)
         self.generators = [torch.Generator().manual_seed(seed) for _ in magnitudes]
-        self.steps = [0] * len(magnitudes)
+        self.steps = torch.zeros(len(magnitudes) * episodes, dtype=torch.long)  # per row: steps since its reset
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        self.steps = [0 if touched else steps for steps, touched in zip(self.steps, _resetting(tensordict, self.rows))]
+        self.steps[reset_rows(tensordict, len(self.steps))] = 0
         return tensordict_reset
 
+    def _due(self) -> list[tuple[int, torch.Tensor]]:
+        """Per block with a kick, the rows (env-wide indices, in order) whose kick falls on this step."""
+        due = []
+        for b, (rows, at, size) in enumerate(zip(self.rows, self.at_steps, self.magnitudes)):
+            if size != 0:
+                hit = torch.nonzero(self.steps[rows] == at).flatten() + rows.start
+                if len(hit):
+                    due.append((b, hit))
+        return due
+
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        self.steps = [steps + 1 for steps in self.steps]
-        due = [b for b, (steps, at, size) in enumerate(zip(self.steps, self.at_steps, self.magnitudes))
-               if steps == at and size != 0]
+        self.steps += 1
+        due = self._due()
         if not due:
             return next_tensordict
         if self.velocity == "qvel":
             sub_envs = self.parent.base_env._env.envs
-            for b in due:
-                kick_qvel(sub_envs[self.rows[b]], self.magnitudes[b], self.generators[b])
+            for b, hit in due:
+                kick_qvel([sub_envs[row] for row in hit.tolist()], self.magnitudes[b], self.generators[b])
             return next_tensordict
         state = next_tensordict.get("state").clone()
-        for b in due:
-            state[self.rows[b]] = kick_state(state[self.rows[b]], self.velocity, self.magnitudes[b], self.generators[b])
+        for b, hit in due:
+            state[hit] = kick_state(state[hit], self.velocity, self.magnitudes[b], self.generators[b])
         next_tensordict.set("state", state)
         return next_tensordict
 

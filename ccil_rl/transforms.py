@@ -107,11 +107,14 @@ class EvalPerturbation(Transform):
 
 
 class StateKick(Transform):
-    """A velocity impulse once per episode: after step ``at_step``, ``σ·N(0, I)`` is added to the velocities.
+    """A velocity impulse once per episode: after step ``at_step`` of each row's episode, ``σ·N(0, I)`` is added
+    to that row's velocities.
 
     ``velocity`` names them: indices into the env's ``state`` entry (the project's own simulators, whose state
-    travels in the TensorDict), or ``"qvel"`` for gymnasium MuJoCo envs, whose ``data.qvel`` is kicked in every
-    sub-env. The policy sees the kick in the observation of the following step.
+    travels in the TensorDict), or ``"qvel"`` for gymnasium MuJoCo envs, whose ``data.qvel`` is kicked in the
+    sub-envs due. Each row counts its own steps since its last reset, so a row whose episode ends early and
+    restarts (a rollout's partial reset) moves no other row's kick. The policy sees the kick in the observation of
+    the following step.
     """
 
     def __init__(self, magnitude: float, at_step: int, velocity: Sequence[int] | str, *, seed: int = 0) -> None:
@@ -121,22 +124,36 @@ class StateKick(Transform):
         self.magnitude, self.at_step = float(magnitude), int(at_step)
         self.velocity = velocity if isinstance(velocity, str) else list(velocity)
         self.generator = torch.Generator().manual_seed(seed)
-        self.steps = 0
+        self.steps = torch.zeros(0, dtype=torch.long)  # per row: steps since its last reset
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        self.steps = 0
+        rows = tensordict_reset.batch_size[0]  # a batched env: one row per episode
+        if len(self.steps) != rows:
+            self.steps = torch.zeros(rows, dtype=torch.long)
+        self.steps[reset_rows(tensordict, rows)] = 0
         return tensordict_reset
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         self.steps += 1
-        if self.steps != self.at_step or self.magnitude == 0:
+        due = torch.nonzero(self.steps == self.at_step).flatten()
+        if self.magnitude == 0 or len(due) == 0:
             return next_tensordict
         if self.velocity == "qvel":
-            kick_qvel(self.parent.base_env._env.envs, self.magnitude, self.generator)
-        else:
-            next_tensordict.set("state", kick_state(next_tensordict.get("state"), self.velocity, self.magnitude,
-                                                    self.generator))
+            sub_envs = self.parent.base_env._env.envs
+            kick_qvel([sub_envs[row] for row in due.tolist()], self.magnitude, self.generator)
+            return next_tensordict
+        state = next_tensordict.get("state").clone()
+        state[due] = kick_state(state[due], self.velocity, self.magnitude, self.generator)
+        next_tensordict.set("state", state)
         return next_tensordict
+
+
+def reset_rows(tensordict: TensorDictBase | None, rows: int) -> torch.Tensor:
+    """Which of an env's ``rows`` a reset touches: its ``_reset`` mask, or every row for a reset without one."""
+    mask = None if tensordict is None else tensordict.get("_reset", None)
+    if mask is None:
+        return torch.ones(rows, dtype=torch.bool)
+    return mask.reshape(rows, -1).any(-1)
 
 
 def kick_state(state: torch.Tensor, velocity: Sequence[int], magnitude: float, generator: torch.Generator) -> torch.Tensor:

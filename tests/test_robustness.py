@@ -173,6 +173,35 @@ def test_a_kick_changes_the_trajectory_from_its_step_on_and_not_before(task_name
         assert torch.equal(calm[:, :4], kicked[:, :4]) and not torch.allclose(calm[:, 4:], kicked[:, 4:])
 
 
+def _episode_lengths(done: torch.Tensor) -> list[list[int]]:
+    """Per row of a ``[rows, T]`` rollout's done flags, the lengths of its episodes (the last one as far as it got)."""
+    lengths = []
+    for row in done.reshape(done.shape[0], -1).tolist():
+        ends = [t + 1 for t, flag in enumerate(row) if flag]
+        starts = [0, *ends]
+        lengths.append([end - start for start, end in zip(starts, [*ends, len(row)]) if end > start])
+    return lengths
+
+
+def test_each_row_is_kicked_once_an_episode_at_its_own_step_while_other_rows_restart(monkeypatch):
+    """Hopper rows fall at different times and restart (the rollout's partial resets): every episode that reaches
+    the kick's step is kicked there once, and the restarts of other rows neither delay nor repeat it."""
+    from torchrl.envs import TransformedEnv
+
+    from ccil_rl import transforms
+    from ccil_rl.tasks import get_task
+
+    task = get_task("hopper")
+    kicked_rows = []
+    monkeypatch.setattr(transforms, "kick_qvel", lambda sub_envs, magnitude, generator: kicked_rows.append(len(sub_envs)))
+    wobble = _policy(lambda o: 0.2 * torch.sin(7 * o[..., :task.action_dim]))
+    env = TransformedEnv(task.make_env(10, 0), transforms.StateKick(1.0, 60, task.kick_velocity, seed=0))
+    rollout = env.rollout(300, wobble, break_when_any_done=False)  # the kick itself is left out: calm episodes
+    lengths = _episode_lengths(rollout["next", "done"])
+    assert any(length[0] < 60 for length in lengths) and any(length[0] >= 60 for length in lengths)
+    assert sum(kicked_rows) == sum(length >= 60 for row in lengths for length in row)
+
+
 def test_robustness_of_a_finished_run_from_its_saved_policies(tmp_path):
     import subprocess
     import sys
