@@ -215,11 +215,15 @@ class LabelActionError(Distribution):
     labels: int
 
 
-class SeedRobustness(TypedDict):
+class _SeedRobustness(TypedDict):
     seed: int
     label_action_error: dict[str, LabelActionError] | None
     label_action_error_caveat: str
     perturbation: dict[str, Perturbation]
+
+
+class SeedRobustness(_SeedRobustness, total=False):
+    kicks_per_row: bool  # kicks counted each row's own steps; absent from records made before (docs/results.md)
 
 
 class _Robustness(TypedDict):
@@ -233,6 +237,7 @@ class Robustness(_Robustness, total=False):
     """The robustness figures over the seeds (``robustness.enabled=true``)."""
 
     measured_after_the_run: str  # a note: which script measured them on the saved policies
+    kicks_per_row: bool  # every seed's kicks counted each row's own steps (absent: some seed's did not)
 
 
 class _Environment(TypedDict):

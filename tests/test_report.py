@@ -125,6 +125,7 @@ def test_robustness_figures_get_a_table_and_a_plot(workspace, tmp_path):
         "label_action_error": {m: 0.1 * (i + 1) for i, m in enumerate(r["methods"])},
         "label_action_error_caveat": "one corrective action per state",
         "perturbation": {m: dict(sweep) for m in r["methods"]},
+        "kicks_per_row": True,
     }
     r["labels"]["certificate_within_bound_fraction"] = 0.97
     (results / f"{name}.json").write_text(json.dumps(r))
@@ -187,6 +188,23 @@ def test_certificates_get_a_table_with_both_distributions(workspace):
     assert " 0.5 / " in lines[-1] and " 4.5 / " in lines[-1]  # bound p50 averaged over the ten seeds: 0..9
     assert lines[-1].endswith("| 4.5, autograd, central finite differences of the simulator |")  # mean of 0..9
     assert report.certificate_table({"metaworld": {**r, "labels": {"per_seed": [{"accepted": 3}]}}}) == []
+
+
+def test_a_kick_figure_measured_before_kicks_were_counted_per_row_is_marked_with_a_note(workspace):
+    results, _ = workspace
+    r = report.load_results(results)["pendulum_cont"]
+    sweep = {"observation_levels": [0.0], "observation_return_mean": [-1.0], "observation_success_rate": [None],
+             "action_levels": [0.0], "action_return_mean": [-1.0], "action_success_rate": [None],
+             "kick_levels": [0.0, 3.0], "kick_return_mean": [-1.0, -900.0], "kick_success_rate": [None, None]}
+    r["robustness"] = {"label_action_error": None, "label_action_error_caveat": "",
+                       "perturbation": {m: dict(sweep) for m in r["methods"]}}
+    before = report.robustness_table({"pendulum_cont": r})
+    r["robustness"]["kicks_per_row"] = True
+    after = report.robustness_table({"pendulum_cont": r})
+    assert [line for line in before if line.startswith("| pendulum_cont")][0].split(" | ")[6] == "-900 (3) †"
+    assert before[-1].startswith("† Kicked before each row counted its own steps")
+    assert [line for line in after if line.startswith("| pendulum_cont")][0].split(" | ")[6] == "-900 (3)"
+    assert not any(line.startswith("†") for line in after)
 
 
 def test_robustness_rows_say_which_data_the_policies_learned_from(workspace):

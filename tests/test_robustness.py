@@ -202,6 +202,18 @@ def test_each_row_is_kicked_once_an_episode_at_its_own_step_while_other_rows_res
     assert sum(kicked_rows) == sum(length >= 60 for row in lengths for length in row)
 
 
+def test_an_aggregate_says_kicks_were_counted_per_row_only_when_every_seed_did():
+    from ccil_rl.run.aggregate import aggregate_robustness
+
+    def seed(number: int, per_row: bool) -> dict:
+        figures = {"label_action_error": None, "label_action_error_caveat": "",
+                   "perturbation": {"bc": {"kick_levels": [0.0, 1.0], "kick_return_mean": [1.0, 0.5]}}}
+        return {"seed": number, "robustness": {**figures, **({"kicks_per_row": True} if per_row else {})}}
+
+    assert aggregate_robustness([seed(0, True), seed(1, True)])["kicks_per_row"] is True
+    assert "kicks_per_row" not in aggregate_robustness([seed(0, True), seed(1, False)])
+
+
 def test_robustness_of_a_finished_run_from_its_saved_policies(tmp_path):
     import subprocess
     import sys
@@ -222,6 +234,7 @@ def test_robustness_of_a_finished_run_from_its_saved_policies(tmp_path):
     assert results["labels"]["per_seed"][0]["certificate"]["labels"] == results["labels"]["accepted"]
     seed = json.loads((run_dir / "seeds" / "seed0.json").read_text())
     assert seed["robustness"]["perturbation"]["bc"]["kick_levels"] == [0.0, 0.3, 1.0, 3.0]
+    assert seed["robustness"]["kicks_per_row"] and results["robustness"]["kicks_per_row"]  # the report marks neither
 
     # certificates alone: the robustness figures stay as recorded
     for r in (results, seed):

@@ -79,9 +79,23 @@ class _MethodRow(NamedTuple):
     method: str
 
 
+KICK_MARK = " †"
+KICK_NOTE = (
+    "† Kicked before each row counted its own steps: where an episode can end before the rollout's last step, "
+    "the other rows' kicks came late, twice or not at all (docs/results.md, \"A defect in the committed kick "
+    "figures\", lists the affected rows).")
+
+
 def _kind_cell(kind: str, row: _MethodRow) -> str:
     sweep = row.result["robustness"]["perturbation"][row.method]
-    return f"{sweep[f'{kind}_return_mean'][-1]:.0f} ({sweep[f'{kind}_levels'][-1]:g})" if f"{kind}_levels" in sweep else "–"
+    if f"{kind}_levels" not in sweep:
+        return "–"
+    mark = KICK_MARK if kind == "kick" and not _kicks_per_row(row.result) else ""
+    return f"{sweep[f'{kind}_return_mean'][-1]:.0f} ({sweep[f'{kind}_levels'][-1]:g}){mark}"
+
+
+def _kicks_per_row(result: Results) -> bool:
+    return bool(result["robustness"].get("kicks_per_row"))
 
 
 def _label_action_cell(row: _MethodRow) -> str:
@@ -111,12 +125,15 @@ ROBUSTNESS_COLUMNS: list[Column[_MethodRow]] = [
 
 
 def robustness_table(results: dict[str, Results]) -> list[str]:
-    """Label-action error per method, returns at the largest perturbations, and the label certificates."""
+    """Label-action error per method, returns at the largest perturbations, and the label certificates; a kick
+    figure measured before kicks were counted per row is marked."""
     measured = [r for r in results.values() if r.get("robustness")]
     if not measured:
         return []
     rows = [_MethodRow(r, m) for r in measured for m in registered(r["robustness"]["perturbation"])]
-    return [ROBUSTNESS_INTRO, "", *render(ROBUSTNESS_COLUMNS, rows)]
+    marked = any(not _kicks_per_row(r) and any("kick_levels" in sweep for sweep in r["robustness"]["perturbation"].values())
+                 for r in measured)
+    return [ROBUSTNESS_INTRO, "", *render(ROBUSTNESS_COLUMNS, rows), *(["", KICK_NOTE] if marked else [])]
 
 
 # ------------------------------------------------------------------------------------ certificates

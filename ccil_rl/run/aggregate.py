@@ -184,6 +184,8 @@ def aggregate_robustness(per_seed: list[dict]) -> dict | None:
                                       for col in zip(*(r["perturbation"][m][key] for r in rows))])
                                for key, values in first.items()}
                            for m in methods}
+    if all(r.get("kicks_per_row") for r in rows):
+        out["kicks_per_row"] = True
     out["per_seed"] = [{"seed": r["seed"], **r["robustness"]} for r in per_seed if r.get("robustness")]
     return out
 

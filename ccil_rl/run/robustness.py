@@ -57,7 +57,10 @@ def robustness_figures(
         errors = {m: label_action_error(p, labels) for m, p in policies.items()} if labels is not None else None
     with timer("perturbation"):
         sweeps = perturbation_sweeps(cfg, task, policies, eval_seed, levels)
-    return {"label_action_error": errors, "label_action_error_caveat": LABEL_ACTION_CAVEAT, "perturbation": sweeps}
+    figures = {"label_action_error": errors, "label_action_error_caveat": LABEL_ACTION_CAVEAT, "perturbation": sweeps}
+    if "kick" in levels:
+        figures["kicks_per_row"] = True  # kicks at each row's own step; earlier records lack it (docs/results.md)
+    return figures
 
 
 def perturbation_sweeps(cfg: DictConfig, task: TaskSpec, policies: dict[str, torch.nn.Module], eval_seed: int,
