@@ -32,15 +32,24 @@ def load_run_directory(run_dir: Path, *, learned_dynamics: bool = False) -> tupl
     """The config (over the schema's defaults), task and demonstrations of a finished run directory; with
     ``learned_dynamics`` the run's labels must come from a learned (hence saved) dynamics model."""
     run_dir = Path(run_dir)
-    config_file, demos_file = run_dir / ".hydra" / "config.yaml", run_dir / "demos.npz"
-    if not config_file.exists():
-        raise SavedRunError(f"{config_file} not found: RUN_DIR must be a ccil_rl run directory")
+    cfg = config_from_record(_recorded_config(run_dir))
+    demos_file = run_dir / "demos.npz"
     if not demos_file.exists():
         raise SavedRunError(f"{demos_file} not found: the run directory has not saved its demonstrations yet")
-    cfg = config_from_record(OmegaConf.load(config_file))
     if learned_dynamics and cfg.labels.dynamics != "learned":
         raise SavedRunError(f"the run's labels use labels.dynamics={cfg.labels.dynamics}, not a saved model")
     return cfg, make_task(cfg), load_demonstrations(demos_file)
+
+
+def _recorded_config(run_dir: Path):
+    """The config a run directory recorded: Hydra's ``.hydra/config.yaml``, or else the ``config`` of its
+    ``results.json`` (a run made by :func:`ccil_rl.run.run` without Hydra, as each candidate of a selection)."""
+    config_file, results_file = run_dir / ".hydra" / "config.yaml", run_dir / "results.json"
+    if config_file.exists():
+        return OmegaConf.load(config_file)
+    if results_file.exists():
+        return json.loads(results_file.read_text())["config"]
+    raise SavedRunError(f"{config_file} not found (nor results.json): RUN_DIR must be a ccil_rl run directory")
 
 
 def run_identity(cfg: DictConfig, task: TaskSpec, demos: TensorDictBase) -> dict:

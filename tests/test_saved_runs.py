@@ -25,7 +25,7 @@ def test_a_finished_run_reads_back_with_the_labels_it_recorded(pendulum_smoke_ru
 
 
 def test_what_a_run_directory_lacks_is_one_line(tmp_path, pendulum_smoke_run):
-    with pytest.raises(SavedRunError, match=r"config\.yaml not found: RUN_DIR must be a ccil_rl run directory$"):
+    with pytest.raises(SavedRunError, match=r"config\.yaml not found \(nor results\.json\): RUN_DIR must be a ccil_rl run directory$"):
         load_run_directory(tmp_path)
     run = tmp_path / "run"
     shutil.copytree(pendulum_smoke_run / ".hydra", run / ".hydra")
@@ -45,6 +45,16 @@ def test_what_a_run_directory_lacks_is_one_line(tmp_path, pendulum_smoke_run):
     (run / ".hydra" / "config.yaml").write_text(yaml.safe_dump(config))
     with pytest.raises(SavedRunError, match=r"^the run's labels use labels\.dynamics=true, not a saved model$"):
         load_run_directory(run, learned_dynamics=True)
+
+
+def test_a_run_made_without_hydra_reads_back_from_its_results_json(tmp_path, pendulum_smoke_run):
+    """A selection's candidate runs (``ccil_rl.run.run`` called directly) have no ``.hydra/``: their config is
+    read from ``results.json``, so the diagnostics measure development-seed runs too."""
+    run = tmp_path / "candidate"
+    shutil.copytree(pendulum_smoke_run, run, ignore=shutil.ignore_patterns(".hydra"))
+    cfg, task, demos = load_run_directory(run, learned_dynamics=True)
+    expected, _, _ = load_run_directory(pendulum_smoke_run)
+    assert run_identity(cfg, task, demos) == run_identity(expected, task, demos)
 
 
 def test_regenerated_labels_that_differ_from_the_recorded_ones_are_refused():
