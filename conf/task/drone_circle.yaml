@@ -8,7 +8,7 @@
 defaults:
   - override /dynamics: slack
   - override /labels: backtrack
-  - override /protocol: drone
+  - override /protocol: drone_paths
 
 task:
   name: drone_circle

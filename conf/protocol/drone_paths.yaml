@@ -1,0 +1,29 @@
+# drone_circle's and drone_flythrough's protocol: drone_hover's candidate set (drone.yaml) narrowed by what hover's
+# demonstrations axis found on its development seeds, on 3 development seeds (a drone selection's exact-root
+# labels cost about a core-hour a seed). The demonstrations are executed with 100 RPM of actuation noise only, at
+# the release's count or 500: at the release's 0.1 RPM no learned hover policy succeeded (BC from -1415 to
+# -682547 per seed), and 5000 did no better than 500 (BC -1.23 against -1.16) at ten times the data. Declared
+# before any circle or fly-through selection was run (docs/protocol.md).
+defaults:
+  - default
+  - _self_
+
+development_seeds: [0, 1, 2]
+candidates:
+  - name: demonstrations
+    judge: bc
+    options:
+      - [task.actuation_noise_rpm=100]
+      - [task.demos=500, task.actuation_noise_rpm=100]
+  - name: policy
+    judge: bc
+    options: [[policy=release], [policy=mlp64]]
+  - name: scaler
+    judge: bc
+    options: [[], [policy.obs_std_eps=1.0e-3]]
+  - name: noisebc
+    judge: noisebc
+    options: [[noisebc.sigma=0.003], [noisebc.sigma=0.01], [noisebc.sigma=0.03]]
+  - name: labels
+    judge: ccil
+    options: [[], [labels=backtrack], [labels=disturbed_action], [labels.solver=newton], [labels.error_quantile=0.5]]
