@@ -63,4 +63,4 @@ def test_bad_arguments_are_refused_in_one_line(tmp_path):
     assert window.stderr.strip() == "error: --episodes, --steps and --window must be at least 1"
     not_a_run = subprocess.run([*COMMAND, str(tmp_path)], capture_output=True, text=True)
     assert not_a_run.returncode != 0
-    assert not_a_run.stderr.strip() == f"error: {tmp_path / '.hydra' / 'config.yaml'} not found: RUN_DIR must be a ccil_rl run directory"
+    assert not_a_run.stderr.strip() == f"error: {tmp_path / '.hydra' / 'config.yaml'} not found (nor results.json): RUN_DIR must be a ccil_rl run directory"

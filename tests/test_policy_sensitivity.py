@@ -61,5 +61,5 @@ def test_a_run_directory_gives_figures_for_every_method_and_seed(tmp_path, pendu
 def test_a_directory_that_is_not_a_run_is_refused_in_one_line(tmp_path):
     proc = subprocess.run([*COMMAND, str(tmp_path)], capture_output=True, text=True, cwd=REPO_ROOT)
     assert proc.returncode != 0
-    assert proc.stderr.strip().splitlines() == [f"error: {tmp_path / '.hydra' / 'config.yaml'} not found: "
+    assert proc.stderr.strip().splitlines() == [f"error: {tmp_path / '.hydra' / 'config.yaml'} not found (nor results.json): "
                                                 "RUN_DIR must be a ccil_rl run directory"]
