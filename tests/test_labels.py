@@ -311,6 +311,15 @@ def test_labels_do_not_depend_on_chunk_size(linear_system):
     torch.testing.assert_close(chunked["observation"], whole["observation"])
 
 
+def test_a_progress_bar_counts_the_chunks_and_leaves_the_labels_alone(linear_system, capsys):
+    _, _, f, td = linear_system
+    quiet = CorrectiveLabeler(f, mode="backtrack", solver="newton", chunk_size=37)(td)
+    shown = CorrectiveLabeler(f, mode="backtrack", solver="newton", chunk_size=37, progress=True)(td)
+    chunks = -(-td.shape[0] // 37)
+    assert f"{chunks}/{chunks}" in capsys.readouterr().err
+    assert all(torch.equal(shown[key], quiet[key]) for key in quiet.keys())
+
+
 def test_chunking_keeps_everything_but_the_draws(linear_system):
     _, _, f, td = linear_system
     whole = CorrectiveLabeler(f, mode="backtrack", solver="newton")(td)

@@ -29,6 +29,7 @@ from typing import Callable
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
+from tqdm import tqdm
 
 from ccil_rl.labels.solvers import ResidualFn, solve_fixed_point, solve_newton
 from ccil_rl.modules.dynamics import ResidualDynamics
@@ -68,6 +69,7 @@ class CorrectiveLabeler(TensorDictModuleBase):
             others: the mean figure within its sampling error at a fraction of the cost. None: every transition;
             ignored when ``error_quantile`` needs every label's figure.
         seed: seed of the action draws.
+        progress: show a progress bar over the chunks (the exact root on millions of transitions takes an hour).
 
     Reads ``observation``, ``action``, ``("next", "observation")``; returns a *new* TensorDict of labels with
     ``observation``, ``action``, ``label_error``, ``distance``, ``accepted``, ``converged``,
@@ -102,6 +104,7 @@ class CorrectiveLabeler(TensorDictModuleBase):
         estimate_error: bool = True,
         error_transitions: int | None = None,
         seed: int = 0,
+        progress: bool = False,
     ) -> None:
         super().__init__()
         if mode not in MODES:
@@ -133,7 +136,7 @@ class CorrectiveLabeler(TensorDictModuleBase):
         self.power_iterations = power_iterations
         self.estimate_error = estimate_error
         self.error_transitions = None if error_quantile is not None else error_transitions
-        self.seed = seed
+        self.seed, self.progress = seed, progress
         self.generator = torch.Generator().manual_seed(seed)
 
     def _clip_action(self, action: torch.Tensor) -> torch.Tensor:
@@ -216,10 +219,13 @@ class CorrectiveLabeler(TensorDictModuleBase):
         probe = torch.randn((n, obs.shape[-1] + act.shape[-1]), generator=self.generator)
         measured = self._measured(n)
         c = self.chunk_size
+        starts = range(0, n, c)
+        if self.progress and len(starts) > 1:
+            starts = tqdm(starts, desc=f"{self.mode} labels ({self.solver})", unit="chunk")
         chunks = [
             self._label_chunk(obs[i : i + c], act[i : i + c], nxt[i : i + c],
                               noise[i * draws : (i + c) * draws], probe[i : i + c], measured[i : i + c])
-            for i in range(0, n, c)
+            for i in starts
         ]
         out = {k: torch.cat([c[k] for c in chunks]) for k in chunks[0]}
         n = out["observation"].shape[0]

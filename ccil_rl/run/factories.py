@@ -37,7 +37,7 @@ def make_dynamics_training(
 
 
 def make_labeler(lcfg: DictConfig, task: TaskSpec, model: ResidualDynamics | None, seed: int,
-                 error_transitions: int | None = None) -> CorrectiveLabeler:
+                 error_transitions: int | None = None, progress: bool = False) -> CorrectiveLabeler:
     """The :class:`CorrectiveLabeler` of ``lcfg`` on the learned ``model`` or, with ``labels.dynamics=true``, on
     the task's true one-step map; ``label_error`` at ``error_transitions`` sampled transitions (None: all)."""
     if lcfg.dynamics == "true":
@@ -61,6 +61,7 @@ def make_labeler(lcfg: DictConfig, task: TaskSpec, model: ResidualDynamics | Non
         action_high=task.action_high,
         error_transitions=error_transitions,
         seed=seed,
+        progress=progress,
     )
 
 

@@ -60,7 +60,8 @@ def run_seed(cfg: DictConfig, task: TaskSpec, demos: TensorDictBase, seed: int, 
         with timer("labels"):
             labels, result["labels"] = cache.get_or_compute_labels(
                 lambda: stages.generate_labels(demos, cfg.labels, task, model=model, seed=seed,
-                                               error_transitions=cfg.budget.max_label_error_transitions))
+                                               error_transitions=cfg.budget.max_label_error_transitions,
+                                               progress=cfg.progress))
     policies, steps = {}, {}
     for method in cfg.methods:
         log(f"training {method}")

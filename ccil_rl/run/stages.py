@@ -231,13 +231,13 @@ def _finite_mean(values: torch.Tensor) -> float | None:
 
 def generate_labels(
     demos: TensorDictBase, lcfg: DictConfig, task: TaskSpec, *, model: ResidualDynamics | None, seed: int,
-    error_transitions: int | None = None,
+    error_transitions: int | None = None, progress: bool = False,
 ) -> tuple[TensorDictBase, dict]:
     """Corrective labels for every expert transition (or a uniform sample of ``labels.max_transitions`` of them,
     ``source_index`` still counting rows of ``demos``), and their counts and error figures; ``label_error`` is
     estimated at ``error_transitions`` sampled transitions (``budget.max_label_error_transitions``; None: all)."""
     sample = sampled_transitions(demos.shape[0], lcfg.get("max_transitions"), seed)  # .get: absent from older configs
-    labeler = make_labeler(lcfg, task, model, seed, error_transitions)
+    labeler = make_labeler(lcfg, task, model, seed, error_transitions, progress)
     labels = labeler(demos if sample is None else demos[sample])
     if sample is not None:
         labels["source_index"] = sample[labels["source_index"]]
