@@ -134,7 +134,9 @@ class LabelsConfig:
     mode: str = setting("disturbed_action", "the labels: backtrack (BackTrack) or disturbed_action "
                         "(DisturbedAction)", one_of(MODES))
     solver: str = setting("explicit", "root finder: explicit (one fixed-point step), fixed_point (iterated to the "
-                          "root) or newton", one_of(SOLVERS))
+                          "root), newton or broyden (the same root as newton from one Jacobian a label, updated by "
+                          "rank one after each step: a pass of f an iteration instead of a pass per state dimension)",
+                          one_of(SOLVERS))
     init: str = setting("target", "where the solvers start, and so where the explicit solver evaluates f: target "
                         "(the state the label must reach: s*_t for BackTrack, s*_{t+1} for DisturbedAction, the "
                         "release's backward Euler) or expert_state (s*_t)", one_of(LABEL_INITS))

@@ -6,7 +6,7 @@ import torch
 
 from ccil_rl.data.demos import collect_demonstrations
 from ccil_rl.labels.labeler import CorrectiveLabeler, oracle_label_error, residual_from_next_state
-from ccil_rl.labels.solvers import solve_fixed_point, solve_newton, state_jacobian
+from ccil_rl.labels.solvers import solve_broyden, solve_fixed_point, solve_newton, state_jacobian
 from ccil_rl.modules.dynamics import ResidualDynamics
 from ccil_rl.tasks import get_task
 
@@ -20,7 +20,7 @@ def _backtrack_root(A, B, s, a):
 
 
 # ----------------------------------------------------------------------------------- linear system
-@pytest.mark.parametrize("solver", ["fixed_point", "newton"])
+@pytest.mark.parametrize("solver", ["fixed_point", "newton", "broyden"])
 def test_backtrack_root_on_a_linear_system(linear_system, solver):
     A, B, f, td = linear_system
     labels = CorrectiveLabeler(f, mode="backtrack", solver=solver, tolerance=1e-6, max_iterations=100)(td)
@@ -33,7 +33,7 @@ def test_backtrack_root_on_a_linear_system(linear_system, solver):
     torch.testing.assert_close(labels["observation"] + f(labels["observation"], labels["action"]), td["observation"], atol=1e-5, rtol=0)
 
 
-@pytest.mark.parametrize("solver", ["fixed_point", "newton"])
+@pytest.mark.parametrize("solver", ["fixed_point", "newton", "broyden"])
 def test_disturbed_action_root_on_a_linear_system(linear_system, solver):
     A, B, f, td = linear_system
     draws, delta = 4, 0.1
@@ -143,6 +143,37 @@ def test_newton_labels_on_a_model_are_the_roots_the_torch_func_jacobian_finds(li
     assert (root.norm(dim=-1)[ours["converged"]] <= 1e-5).all()
 
 
+def test_broyden_finds_newtons_roots_on_a_model_from_one_jacobian_a_label(linear_system):
+    """Broyden's method changes how the root is reached, not which: the same labels converge, within the tolerance
+    of Newton's roots, and the model's Jacobian is taken once per label instead of at every iterate."""
+    _, _, _, td = linear_system
+    torch.manual_seed(0)
+    model = ResidualDynamics(3, 2, hidden=(32, 32), activation="tanh").fit_normalization(td)
+    rows = {"newton": 0, "broyden": 0}
+
+    def counted(solver):
+        def jacobian(s, a):
+            rows[solver] += s.shape[0]
+            return model.state_jacobian(s, a)
+        return jacobian
+
+    target, action = td["observation"], td["action"]
+    kwargs = dict(tolerance=1e-5, max_iterations=50)
+    newton = solve_newton(model.residual, target.clone(), action, target, jacobian=counted("newton"), **kwargs)
+    broyden = solve_broyden(model.residual, target.clone(), action, target, jacobian=counted("broyden"), **kwargs)
+    assert torch.equal(newton[1], broyden[1]) and newton[1].float().mean() > 0.9
+    torch.testing.assert_close(broyden[0][newton[1]], newton[0][newton[1]], rtol=0, atol=1e-4)
+    assert (broyden[2][broyden[1]] <= 1e-5).all()
+    assert rows["broyden"] <= td.shape[0] < rows["newton"]
+
+
+def test_broyden_ends_a_row_with_a_singular_jacobian_unconverged():
+    f = lambda s, a: -s + 0.0 * a.sum(-1, keepdim=True)  # I + ∂f/∂s = 0: no Newton step
+    s, a = torch.randn(4, 3), torch.randn(4, 2)
+    _, converged, _ = solve_broyden(f, s + 1.0, a, s, tolerance=1e-6, max_iterations=5)
+    assert not converged.any()
+
+
 # --------------------------------------------------------------------------------- known dynamics
 @pytest.fixture(scope="module")
 def pendulum_demos():
@@ -161,6 +192,7 @@ def pendulum_demos():
         ("pendulum_cont", "backtrack", "newton"),
         ("pendulum_cont", "disturbed_action", "fixed_point"),
         ("pendulum_cont", "disturbed_action", "newton"),
+        ("pendulum_cont", "disturbed_action", "broyden"),
         ("pendulum_disc", "backtrack", "fixed_point"),
         ("pendulum_disc", "disturbed_action", "fixed_point"),
     ],

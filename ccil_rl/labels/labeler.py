@@ -7,7 +7,8 @@ For each expert transition ``(s*_t, a*_t, s*_{t+1})``:
   labelled ``a*_t + Δ`` (several draws per point).
 
 Solvers: ``explicit`` (one fixed-point step ``s^G = target − f(s_0, a)`` from a starting point ``s_0``),
-``fixed_point`` (iterate that map to the exact root) and ``newton`` (``J = I + ∂f/∂s``). Implicit solvers drop
+``fixed_point`` (iterate that map to the exact root), ``newton`` (``J = I + ∂f/∂s``) and ``broyden`` (Newton's root
+from one ``J`` a label, updated by rank one after each step). Implicit solvers drop
 roots that do not converge to ``tolerance``. ``init`` names ``s_0``: ``target`` (the state the label must reach;
 for DisturbedAction ``s^G = s*_{t+1} − f(s*_{t+1}, a*_t + Δ)``, the release's backward Euler) or ``expert_state``
 (``s*_t``; for DisturbedAction ``s^G = s*_{t+1} − f(s*_t, a*_t + Δ)``, which with a small δ lands on ``s*_t`` plus
@@ -31,12 +32,12 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from tqdm import tqdm
 
-from ccil_rl.labels.solvers import ResidualFn, solve_fixed_point, solve_newton
+from ccil_rl.labels.solvers import ResidualFn, solve_broyden, solve_fixed_point, solve_newton
 from ccil_rl.modules.dynamics import ResidualDynamics
 from ccil_rl.modules.lipschitz import jacobian_spectral_norm, power_iteration_norm
 
 MODES = ("backtrack", "disturbed_action")
-SOLVERS = ("explicit", "fixed_point", "newton")
+SOLVERS = ("explicit", "fixed_point", "newton", "broyden")
 INITS = ("target", "expert_state")
 
 
@@ -51,7 +52,7 @@ class CorrectiveLabeler(TensorDictModuleBase):
     Args:
         residual_fn: ``f(s, a)`` with ``s' = s + f(s, a)``, batched; a :class:`ResidualDynamics` is accepted.
         mode: ``backtrack`` or ``disturbed_action``.
-        solver: ``explicit``, ``fixed_point`` or ``newton``.
+        solver: ``explicit``, ``fixed_point``, ``newton`` or ``broyden`` (Newton's root at one Jacobian a label).
         init: where the solvers start: ``target`` or ``expert_state`` (see the module docstring).
         num_draws: DisturbedAction draws per expert transition.
         action_noise: δ, the std of DisturbedAction's action noise.
@@ -152,8 +153,9 @@ class CorrectiveLabeler(TensorDictModuleBase):
             state = target - self.residual_fn(init, action)
             return state, torch.isfinite(state).all(-1)
         solve = solve_fixed_point
-        if self.solver == "newton":
-            solve = partial(solve_newton, jacobian=None if self.model is None else self.model.state_jacobian)
+        if self.solver in ("newton", "broyden"):
+            jacobian = None if self.model is None else self.model.state_jacobian
+            solve = partial(solve_newton if self.solver == "newton" else solve_broyden, jacobian=jacobian)
         state, converged, _ = solve(
             self.residual_fn, init, action, target, tolerance=self.tolerance, max_iterations=self.max_iterations
         )

@@ -1,6 +1,7 @@
 """Batched root finders for ``s + f(s, a) = target``, one tensor op per iteration for the whole batch."""
 from __future__ import annotations
 
+from functools import partial
 from typing import Callable
 
 import torch
@@ -88,4 +89,45 @@ def solve_newton(
         step = torch.linalg.solve(jac, r.unsqueeze(-1)).squeeze(-1)
         state[idx[unfinished]] = s - step
     res = root_residual(fn, state, action, target).norm(dim=-1)
+    return state, torch.isfinite(res) & (res <= tolerance), res
+
+
+def solve_broyden(
+    fn: ResidualFn,
+    init: torch.Tensor,
+    action: torch.Tensor,
+    target: torch.Tensor,
+    *,
+    tolerance: float,
+    max_iterations: int,
+    jacobian: ResidualFn | None = None,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Broyden's ("good") method: ``J = I + ∂f/∂s`` once, at the start, then a rank-one (Sherman–Morrison) update
+    of ``J⁻¹`` from each step's change of residual. An iteration costs one pass of ``fn`` where Newton's costs a
+    Jacobian (one pass per state dimension), and the root is the one :func:`solve_newton` finds, within the
+    tolerance. Batched with a convergence mask as :func:`solve_newton`; ``jacobian`` as there.
+    Returns (s, converged, ‖residual‖)."""
+    state = init.clone()
+    jacobian = partial(state_jacobian, fn) if jacobian is None else jacobian
+    residual = root_residual(fn, state, action, target)
+    active = torch.nonzero(~(residual.norm(dim=-1) <= tolerance)).flatten()
+    eye = torch.eye(state.shape[-1], dtype=state.dtype, device=state.device)
+    inverse, singular = torch.linalg.inv_ex(eye + jacobian(state[active], action[active]))  # rows of ``active``
+    inverse[singular != 0] = float("nan")  # no Newton step: the row ends unconverged
+    for _ in range(max_iterations):
+        if len(active) == 0:
+            break
+        s, a, t, r = state[active], action[active], target[active], residual[active]
+        step = -(inverse @ r.unsqueeze(-1)).squeeze(-1)
+        s = s + step
+        r_new = root_residual(fn, s, a, t)
+        inverse_change = (inverse @ (r_new - r).unsqueeze(-1)).squeeze(-1)
+        denominator = (step * inverse_change).sum(-1, keepdim=True)
+        update = ((step - inverse_change) / denominator).unsqueeze(-1) * (step.unsqueeze(-2) @ inverse)
+        usable = (torch.isfinite(denominator) & (denominator != 0)).unsqueeze(-1)
+        inverse = torch.where(usable, inverse + update, inverse)
+        state[active], residual[active] = s, r_new
+        unfinished = r_new.norm(dim=-1) > tolerance  # a non-finite residual stops too, unconverged
+        active, inverse = active[unfinished], inverse[unfinished]
+    res = residual.norm(dim=-1)
     return state, torch.isfinite(res) & (res <= tolerance), res
