@@ -7,7 +7,8 @@ does not show (it is nearly linear: one Newton step), so this benchmark labels a
 run's demonstrations with that run's saved model of one seed, with the run's label settings. The two solvers
 must converge on the same labels, to roots within 1e-4 of each other. One thread, best of interleaved rounds.
 
-``python benchmarks/broyden.py RUN_DIR [--seed N] [--transitions 8192] [--rounds 2]``
+``python benchmarks/broyden.py RUN_DIR [--seed N] [--mode backtrack|disturbed_action] [--transitions 8192]
+[--rounds 2]``
 """
 from __future__ import annotations
 
@@ -45,6 +46,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--seed", type=int, default=None, help="the seed whose saved model labels (default: the first)")
+    parser.add_argument("--mode", choices=("backtrack", "disturbed_action"), default=None,
+                        help="the label type (default: the run's)")
     parser.add_argument("--transitions", type=int, default=8192)
     parser.add_argument("--rounds", type=int, default=2)
     args = parser.parse_args()
@@ -55,7 +58,8 @@ def main() -> None:
     sample = torch.randperm(demos.shape[0], generator=torch.Generator().manual_seed(0))[:args.transitions]
     data = demos[sample]
     lcfg = cfg.labels
-    settings = dict(mode=lcfg.mode, init=lcfg.init, num_draws=lcfg.num_draws, action_noise=lcfg.action_noise,
+    mode = args.mode or lcfg.mode
+    settings = dict(mode=mode, init=lcfg.init, num_draws=lcfg.num_draws, action_noise=lcfg.action_noise,
                     tolerance=lcfg.tolerance, max_iterations=lcfg.max_iterations, estimate_error=False, seed=seed)
     newton = CorrectiveLabeler(model, solver="newton", **settings)
     broyden = CorrectiveLabeler(model, solver="broyden", **settings)
@@ -71,7 +75,7 @@ def main() -> None:
     labels = a.shape[0]
     cases = [case(f"{task.name}_broyden_vs_newton", labels / min(times["broyden"]), labels / min(times["newton"]),
                   "labels/s", higher_is_better=True)]
-    emit("broyden", cases, task=task.name, seed=seed, transitions=n, mode=lcfg.mode,
+    emit("broyden", cases, task=task.name, seed=seed, transitions=n, mode=mode,
          converged=float(a["converged"].float().mean()), max_abs_difference=difference,
          labels=labels, jacobians_per_label={"newton": newton_jacobians / labels, "broyden": broyden_jacobians / labels},
          mean_label_distance=float(a["distance"][a["converged"]].mean()),
