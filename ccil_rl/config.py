@@ -134,7 +134,7 @@ class LabelsConfig:
     mode: str = setting("disturbed_action", "the labels: backtrack (BackTrack) or disturbed_action "
                         "(DisturbedAction)", one_of(MODES))
     solver: str = setting("explicit", "root finder: explicit (one fixed-point step), fixed_point (iterated to the "
-                          "root), newton or broyden (the same root as newton from one Jacobian a label, updated by "
+                          "root), newton or broyden (an exact root as newton's, from one Jacobian a label updated by "
                           "rank one after each step: a pass of f an iteration instead of a pass per state dimension)",
                           one_of(SOLVERS))
     init: str = setting("target", "where the solvers start, and so where the explicit solver evaluates f: target "

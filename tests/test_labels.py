@@ -143,9 +143,10 @@ def test_newton_labels_on_a_model_are_the_roots_the_torch_func_jacobian_finds(li
     assert (root.norm(dim=-1)[ours["converged"]] <= 1e-5).all()
 
 
-def test_broyden_finds_newtons_roots_on_a_model_from_one_jacobian_a_label(linear_system):
-    """Broyden's method changes how the root is reached, not which: the same labels converge, within the tolerance
-    of Newton's roots, and the model's Jacobian is taken once per label instead of at every iterate."""
+def test_broyden_finds_newtons_roots_near_the_start_from_one_jacobian_a_label(linear_system):
+    """Where the root near the start is the only one (labels close to their expert states), Broyden's method changes
+    how it is reached, not which: the same labels converge, within the tolerance of Newton's roots, and the
+    model's Jacobian is taken once per label instead of at every iterate."""
     _, _, _, td = linear_system
     torch.manual_seed(0)
     model = ResidualDynamics(3, 2, hidden=(32, 32), activation="tanh").fit_normalization(td)

@@ -104,8 +104,9 @@ def solve_broyden(
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Broyden's ("good") method: ``J = I + ∂f/∂s`` once, at the start, then a rank-one (Sherman–Morrison) update
     of ``J⁻¹`` from each step's change of residual. An iteration costs one pass of ``fn`` where Newton's costs a
-    Jacobian (one pass per state dimension), and the root is the one :func:`solve_newton` finds, within the
-    tolerance. Batched with a convergence mask as :func:`solve_newton`; ``jacobian`` as there.
+    Jacobian (one pass per state dimension). Near the start the root is :func:`solve_newton`'s, within the
+    tolerance; where the model has several, far from it, the two can end at different ones. Batched with a
+    convergence mask as :func:`solve_newton`; ``jacobian`` as there.
     Returns (s, converged, ‖residual‖)."""
     state = init.clone()
     jacobian = partial(state_jacobian, fn) if jacobian is None else jacobian

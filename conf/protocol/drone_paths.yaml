@@ -24,8 +24,8 @@ candidates:
   - name: noisebc
     judge: noisebc
     options: [[noisebc.sigma=0.003], [noisebc.sigma=0.01], [noisebc.sigma=0.03]]
-  # the exact root by Broyden's method: Newton's roots (within 1e-4) at one Jacobian a label, where a trained drone
-  # model needs 3.4 (results/benchmarks/broyden.json)
+  # the exact root by Broyden's method: on drone_hover's trained model Newton's labels, within 4.6e-5, at one
+  # Jacobian a label against Newton's 3.4 (results/benchmarks/broyden_drone_hover.json)
   - name: labels
     judge: ccil
     options: [[], [labels=backtrack], [labels=disturbed_action], [labels.solver=broyden], [labels.error_quantile=0.5]]
