@@ -16,7 +16,9 @@ candidates:
     judge: noisebc
     options: [[noisebc.sigma=0.003], [noisebc.sigma=0.01], [noisebc.sigma=0.03]]
   # CCIL's labels: the task's own settings, either label type, the exact root, the label-error filter of the
-  # authors' label-filtering follow-up (the better-estimated half of the labels)
+  # authors' label-filtering follow-up (the better-estimated half of the labels). The exact root by Broyden's
+  # method (Newton's labels at 2.5-2.7x the speed on trained models: results/benchmarks/broyden_*.json); the
+  # selections started before it (pendulum_cont, hopper on the paper's data) ran Newton
   - name: labels
     judge: ccil
-    options: [[], [labels=backtrack], [labels=disturbed_action], [labels.solver=newton], [labels.error_quantile=0.5]]
+    options: [[], [labels=backtrack], [labels=disturbed_action], [labels.solver=broyden], [labels.error_quantile=0.5]]
