@@ -119,7 +119,10 @@ PINNED_HASHES = {
     # data=d4rl_paper sets task.mujoco_model=d4rl (the model files its data were recorded with): a new hash
     ("task=hopper", "data=d4rl_paper"): "9e9e4ad74006c877",
     ("dynamics=spectral", "dynamics.continuity.cap=1.5"): "583ad4580468ef5e",
-    ("task=drone_hover", "budget=smoke", "policy.obs_std_eps=1e-3", "progress=false", "seeds=[1,2]"): "b8acf7c0f075a2f3",
+    # drone_hover's selection record moved its defaults (500 demonstrations at 100 RPM, the exact root); the pin
+    # keeps the earlier ones explicitly, so its hash is the one it was
+    ("task=drone_hover", "budget=smoke", "policy.obs_std_eps=1e-3", "task.demos=null", "task.actuation_noise_rpm=null",
+     "labels.solver=explicit", "progress=false", "seeds=[1,2]"): "b8acf7c0f075a2f3",
 }
 
 
