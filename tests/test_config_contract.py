@@ -116,8 +116,9 @@ PINNED_HASHES = {
     # pendulum_cont's selection record (results/selection/pendulum_cont.json) moved its defaults: noisebc.sigma 0.003,
     # labels.solver newton (the default task, so the spectral pin below moved with it)
     ("task=pendulum_cont",): "e8b9e9ca38957267",
-    # data=d4rl_paper sets task.mujoco_model=d4rl (the model files its data were recorded with): a new hash
-    ("task=hopper", "data=d4rl_paper"): "9e9e4ad74006c877",
+    # data=d4rl_paper sets task.mujoco_model=d4rl (the model files its data were recorded with): a new hash; its
+    # selection's winners (conf/task_data/hopper_d4rl_paper.yaml) are undone explicitly, so the pin stays
+    ("task=hopper", "data=d4rl_paper", "noisebc.sigma=0.01", "labels.solver=explicit"): "9e9e4ad74006c877",
     ("dynamics=spectral", "dynamics.continuity.cap=1.5"): "583ad4580468ef5e",
     # drone_hover's selection record moved its defaults (500 demonstrations at 100 RPM, the exact root); the pin
     # keeps the earlier ones explicitly, so its hash is the one it was

@@ -218,6 +218,14 @@ def test_each_task_config_holds_the_settings_its_record_chose(path):
         f"{record['chosen_overrides']} of {path.name}"
 
 
+def test_a_selection_for_another_data_source_applies_to_that_source_only():
+    """hopper's winners on the paper's data (conf/task_data/hopper_d4rl_paper.yaml) leave hopper on our expert's
+    data as its own YAML sets it."""
+    paper, ours = compose_config(["task=hopper", "data=d4rl_paper"]), compose_config(["task=hopper"])
+    assert (paper.noisebc.sigma, paper.labels.solver) == (0.003, "newton")
+    assert (ours.noisebc.sigma, ours.labels.solver) == (0.01, "explicit")
+
+
 def test_runs_sharing_a_cache_train_each_dynamics_model_once_and_get_the_same_figures(tmp_path):
     """Two label settings over one shared cache: one dynamics model per seed between them, and each run's figures
     equal to the same run with its own cache."""
