@@ -44,8 +44,8 @@ def _rows(blocks: int, episodes: int) -> list[slice]:
 
 def _resetting(tensordict: TensorDictBase, rows: list[slice]) -> list[bool]:
     """Per block, whether this reset touches it (a reset without a mask touches every block)."""
-    mask = tensordict.get("_reset", None)
-    return [mask is None or bool(mask[r].any()) for r in rows]
+    touched = reset_rows(tensordict, rows[-1].stop)
+    return [bool(touched[r].any()) for r in rows]
 
 
 class BlockedPolicy(TensorDictModuleBase):

@@ -17,6 +17,7 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 from torchrl.modules import Actor
 
+from ccil_rl.artifacts import read_json
 from ccil_rl.config import config_from_record
 from ccil_rl.data.demos import load_demonstrations
 from ccil_rl.errors import SavedRunError
@@ -47,8 +48,9 @@ def _recorded_config(run_dir: Path):
     config_file, results_file = run_dir / ".hydra" / "config.yaml", run_dir / "results.json"
     if config_file.exists():
         return OmegaConf.load(config_file)
-    if results_file.exists():
-        return json.loads(results_file.read_text())["config"]
+    results = read_json(results_file)
+    if results is not None:
+        return results["config"]
     raise SavedRunError(f"{config_file} not found (nor results.json): RUN_DIR must be a ccil_rl run directory")
 
 

@@ -90,12 +90,14 @@ def _kind_cell(kind: str, row: _MethodRow) -> str:
     sweep = row.result["robustness"]["perturbation"][row.method]
     if f"{kind}_levels" not in sweep:
         return "–"
-    mark = KICK_MARK if kind == "kick" and not _kicks_per_row(row.result) else ""
+    mark = KICK_MARK if kind == "kick" and _kicks_before_per_row(row.result) else ""
     return f"{sweep[f'{kind}_return_mean'][-1]:.0f} ({sweep[f'{kind}_levels'][-1]:g}){mark}"
 
 
-def _kicks_per_row(result: Results) -> bool:
-    return bool(result["robustness"].get("kicks_per_row"))
+def _kicks_before_per_row(result: Results) -> bool:
+    """Whether ``result`` has kick figures measured before kicks were counted per row."""
+    robustness = result["robustness"]
+    return not robustness.get("kicks_per_row") and any("kick_levels" in s for s in robustness["perturbation"].values())
 
 
 def _label_action_cell(row: _MethodRow) -> str:
@@ -131,9 +133,8 @@ def robustness_table(results: dict[str, Results]) -> list[str]:
     if not measured:
         return []
     rows = [_MethodRow(r, m) for r in measured for m in registered(r["robustness"]["perturbation"])]
-    marked = any(not _kicks_per_row(r) and any("kick_levels" in sweep for sweep in r["robustness"]["perturbation"].values())
-                 for r in measured)
-    return [ROBUSTNESS_INTRO, "", *render(ROBUSTNESS_COLUMNS, rows), *(["", KICK_NOTE] if marked else [])]
+    note = ["", KICK_NOTE] if any(_kicks_before_per_row(r) for r in measured) else []
+    return [ROBUSTNESS_INTRO, "", *render(ROBUSTNESS_COLUMNS, rows), *note]
 
 
 # ------------------------------------------------------------------------------------ certificates
