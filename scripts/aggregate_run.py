@@ -16,6 +16,7 @@ from omegaconf import OmegaConf
 
 from ccil_rl.data.demos import load_demonstrations
 from ccil_rl.artifacts import write_json
+from ccil_rl.protocol import check_protocol
 from ccil_rl.run.aggregate import aggregate, format_table, gathered_timings
 from ccil_rl.run.task import make_task
 
@@ -45,6 +46,9 @@ def main() -> None:
     results = aggregate(cfg, make_task(cfg), seeds, per_seed, demos, timings)
     results["config_hashes"] = {r["seed"]: r["config_hash"] for r in per_seed}
     results["timings_note"] = "sum of the per-seed stage timings (seeds may have run in parallel jobs); demos not included"
+    protocol = check_protocol(cfg)  # the held-out mark the run itself would have written
+    if protocol is not None:
+        results["protocol"] = protocol
     write_json(args.out or args.run_dir / "results.json", results)
     print(format_table(results))
 

@@ -74,6 +74,15 @@ def test_a_held_out_run_that_overrode_its_selection_record_is_marked_in_the_tabl
     assert sum("(overridden: policy.lr, noisebc.sigma)" in row for row in rows) == 1
 
 
+def test_a_held_out_run_that_varied_a_recorded_field_on_purpose_names_it_in_the_table(workspace):
+    results, _ = workspace
+    loaded = report.load_results(results)
+    name = next(iter(loaded))
+    loaded[name]["protocol"] = {"record": "results/selection/x.json", "overridden": None, "varied": ["labels.solver"]}
+    rows = report.main_table(loaded, results).splitlines()[2:]
+    assert sum("(varied: labels.solver)" in row for row in rows) == 1
+
+
 def test_normalised_score_anchors():
     assert report.normalised(-100.0, -100.0, 50.0) == 0.0
     assert report.normalised(50.0, -100.0, 50.0) == 1.0

@@ -58,9 +58,11 @@ def _seeds_cell(row: _Row) -> str:
 
 
 def _budget_cell(row: _Row) -> str:
-    """The budget, marked where a held-out run overrode its selection record (docs/protocol.md)."""
-    overridden = (row.result.get("protocol") or {}).get("overridden")
-    return row.result["budget"] + (f" (overridden: {', '.join(overridden)})" if overridden else "")
+    """The budget, marked where a held-out run overrode its selection record or varied a field of it on purpose
+    (``protocol.varied``, docs/protocol.md)."""
+    mark = row.result.get("protocol") or {}
+    notes = [f"{kind}: {', '.join(mark[kind])}" for kind in ("overridden", "varied") if mark.get(kind)]
+    return row.result["budget"] + (f" ({'; '.join(notes)})" if notes else "")
 
 
 def _normalised_cell(row: _Row) -> str:
