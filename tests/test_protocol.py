@@ -267,3 +267,12 @@ def test_a_task_config_can_declare_its_own_candidate_set(task):
     assert [a.name for a in axes] == ["demonstrations", "policy", "scaler", "noisebc", "labels"]
     assert [a.name for a in axes_from_config(compose_config(["task=hopper"]).protocol.candidates)] == \
         ["policy", "noisebc", "labels"]
+
+
+def test_the_selection_names_the_config_file_that_fixes_its_winners_for_each_data_source(repo_root):
+    from ccil_rl.protocol.select import winners_config
+
+    expert = winners_config(compose_config(["task=hopper"]))
+    paper = winners_config(compose_config(["task=hopper", "data=d4rl_paper"]))
+    assert (expert, paper) == ("conf/task/hopper.yaml", "conf/task_data/hopper_d4rl_paper.yaml")
+    assert (repo_root / expert).is_file() and (repo_root / paper).is_file()

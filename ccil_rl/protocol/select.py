@@ -115,6 +115,13 @@ def select(overrides: list[str], runs: Path, say: Callable[[str], None] = print,
     }
 
 
+def winners_config(cfg: DictConfig) -> str:
+    """The config file that fixes a record's winners: the task's YAML, or for another data source the task-and-data
+    YAML the config applies after it (docs/protocol.md)."""
+    source = cfg.data.source
+    return f"conf/task/{cfg.task.name}.yaml" if source == "expert" else f"conf/task_data/{cfg.task.name}_{source}.yaml"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("overrides", nargs="*", help="Hydra overrides: the task and anything fixed beforehand")
@@ -130,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     write_json(path, {**(read_json(path) or {}), "protocol": record})
     if finished.exists():
         shutil.rmtree(finished)  # the record holds the same figures
-    print(f"wrote {path}; set in conf/task/{cfg.task.name}.yaml: {' '.join(record['chosen_overrides']) or 'nothing'}")
+    print(f"wrote {path}; set in {winners_config(cfg)}: {' '.join(record['chosen_overrides']) or 'nothing'}")
     return 0
 
 
