@@ -11,7 +11,7 @@ import importlib
 from types import ModuleType
 
 KINDS = ("label_settings", "label_reach", "label_geometry", "drift_onset", "policy_sensitivity", "episode_tails",
-         "robustness")
+         "robustness", "slack_costs")
 
 
 def kind_module(kind: str) -> ModuleType:
