@@ -259,12 +259,13 @@ def test_the_label_type_shares_a_fixed_dynamics_model_and_keys_a_bound_selection
                                                                             "labels=disturbed_action")
 
 
-@pytest.mark.parametrize("task", ["drone_hover", "drone_circle", "drone_flythrough"])
-def test_a_task_config_can_declare_its_own_candidate_set(task):
+@pytest.mark.parametrize("task, dynamics_axis", [("drone_hover", []), ("drone_circle", ["dynamics"]),
+                                                 ("drone_flythrough", ["dynamics"])])
+def test_a_task_config_can_declare_its_own_candidate_set(task, dynamics_axis):
     from ccil_rl.protocol import axes_from_config
 
     axes = axes_from_config(compose_config([f"task={task}"]).protocol.candidates)
-    assert [a.name for a in axes] == ["demonstrations", "policy", "scaler", "noisebc", "labels"]
+    assert [a.name for a in axes] == ["demonstrations", "policy", "scaler", "noisebc", *dynamics_axis, "labels"]
     assert [a.name for a in axes_from_config(compose_config(["task=hopper"]).protocol.candidates)] == \
         ["policy", "noisebc", "labels"]
 
@@ -276,3 +277,14 @@ def test_the_selection_names_the_config_file_that_fixes_its_winners_for_each_dat
     paper = winners_config(compose_config(["task=hopper", "data=d4rl_paper"]))
     assert (expert, paper) == ("conf/task/hopper.yaml", "conf/task_data/hopper_d4rl_paper.yaml")
     assert (repo_root / expert).is_file() and (repo_root / paper).is_file()
+
+
+def test_the_drone_paths_dynamics_candidate_trains_the_sampling_penalty_without_a_slack():
+    from ccil_rl.objectives.continuity import SamplingPenalty, make_continuity
+    from ccil_rl.protocol import axes_from_config
+
+    base = compose_config(["task=drone_circle"])
+    (axis,) = [a for a in axes_from_config(base.protocol.candidates) if a.name == "dynamics"]
+    options = [make_continuity(compose_config(["task=drone_circle", *o]).dynamics.continuity) for o in axis.options]
+    assert type(options[0]).__name__ == "Slack" and options[0].cost == 1.0
+    assert options[1] == SamplingPenalty(lipschitz=2.0, weight=0.5, sigma=3e-4, num_samples=1, fraction=1.0)

@@ -24,6 +24,13 @@ candidates:
   - name: noisebc
     judge: noisebc
     options: [[noisebc.sigma=0.003], [noisebc.sigma=0.01], [noisebc.sigma=0.03]]
+  # CCIL's dynamics: the release's slack (as configured), or the release's sampling penalty (L=2, λ=0.5) on every
+  # transition without it. Added after drone_hover's development-seed diagnostic found its slack keeping no
+  # transition (results/slack_costs/drone_hover.json: the actuation noise puts nearly every transition's error
+  # above β), and before any circle or fly-through selection was run; judged with the task's own labels
+  - name: dynamics
+    judge: ccil
+    options: [[], [dynamics=sampling, dynamics.continuity.lipschitz=2.0, dynamics.continuity.weight=0.5]]
   # the exact root by Broyden's method: on drone_hover's trained model Newton's labels, within 4.6e-5, at one
   # Jacobian a label against Newton's 3.4 (results/benchmarks/broyden_drone_hover.json)
   - name: labels
