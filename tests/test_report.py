@@ -261,8 +261,8 @@ def test_sensitivity_records_get_one_row_per_method_with_means_over_seeds(tmp_pa
     (tmp_path / "sensitivity").mkdir()
     (tmp_path / "sensitivity" / "metaworld_push.json").write_text(json.dumps(record))
     lines = POLICY_SENSITIVITY.table(tmp_path)
-    assert lines[-2:] == ["| metaworld_push | our expert | 2 | BC | 15 | 0.01 / 0.1 | 0.15 / 1.5 |",
-                          "| metaworld_push | our expert | 2 | CCIL | 30 | 0.01 / 0.1 | 0.15 / 1.5 |"]  # no NoiseBC row: none measured
+    assert lines[-2:] == ["| metaworld_push | our expert | 1, 2 | BC | 15 | 0.01 / 0.1 | 0.15 / 1.5 |",
+                          "| metaworld_push | our expert | 1, 2 | CCIL | 30 | 0.01 / 0.1 | 0.15 / 1.5 |"]  # no NoiseBC row: none measured
     assert POLICY_SENSITIVITY.table(tmp_path / "nothing") == []
 
 
@@ -275,9 +275,16 @@ def test_label_geometry_records_get_one_row_with_means_over_seeds(tmp_path):
     (tmp_path / "label_geometry").mkdir()
     (tmp_path / "label_geometry" / "walker2d-d4rl_paper.json").write_text(json.dumps(record))
     lines = LABEL_GEOMETRY.table(tmp_path)
-    assert lines[-1] == "| walker2d | paper's D4RL | 2 | backtrack, 100 per seed | 85% | 0.004 / 0.003 | 10 / 35 | 5 / 15 |"
+    assert lines[-1] == "| walker2d | paper's D4RL | 1, 2 | backtrack, 100 per seed | 85% | 0.004 / 0.003 | 10 / 35 | 5 / 15 |"
     assert lines[-3] == LABEL_GEOMETRY.lines(record)[0]  # the header the kind prints
     assert LABEL_GEOMETRY.table(tmp_path / "nothing") == []
+
+
+def test_a_record_table_names_its_seeds_so_development_rows_read_apart_from_held_out_ones():
+    from ccil_rl.diagnose.records import seed_span
+
+    assert (seed_span([4, 0, 1, 2, 3]), seed_span(list(range(100, 110))), seed_span([0, 1]), seed_span([0, 2, 3])) == \
+        ("0–4", "100–109", "0, 1", "0, 2, 3")
 
 
 def test_label_reach_records_get_one_row_per_method_with_means_over_seeds(tmp_path):
@@ -293,8 +300,8 @@ def test_label_reach_records_get_one_row_per_method_with_means_over_seeds(tmp_pa
     (tmp_path / "label_reach" / "drone_flythrough.json").write_text(json.dumps(record))
     lines = LABEL_REACH.table(tmp_path)
     assert lines[-4] == LABEL_REACH.lines(record)[0]  # the header the kind prints
-    assert lines[-2:] == ["| drone_flythrough | our expert | 2 | 0.1 / 0.3 | BC | 0.5 / 2 | 40% | 10% |",
-                          "| drone_flythrough | our expert | 2 | 0.1 / 0.3 | CCIL | 0.5 / 2 | 25% | 10% |"]
+    assert lines[-2:] == ["| drone_flythrough | our expert | 1, 2 | 0.1 / 0.3 | BC | 0.5 / 2 | 40% | 10% |",
+                          "| drone_flythrough | our expert | 1, 2 | 0.1 / 0.3 | CCIL | 0.5 / 2 | 25% | 10% |"]
     assert LABEL_REACH.table(tmp_path / "nothing") == []
 
 

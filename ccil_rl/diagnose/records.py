@@ -50,7 +50,20 @@ class _Seeds(NamedTuple):
 
 _TASK = Column("task", lambda row: row.record["task"])
 _DATA = Column("data", lambda row: source_label(row.record["data"]))
-_SEEDS = Column("seeds", lambda row: str(len(row.per)))
+def seed_span(seeds: list[int]) -> str:
+    """Which seeds a record measured, so development seeds (0–4) read apart from held-out ones (100–109): a run of
+    three or more consecutive seeds as ``first–last``, others listed."""
+    seeds = sorted(seeds)
+    if len(seeds) >= 3 and seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"{seeds[0]}–{seeds[-1]}"
+    return ", ".join(map(str, seeds))
+
+
+def _record_seeds(row: _Seeds) -> str:
+    return seed_span([int(seed) for seed in row.record["per_seed"]])
+
+
+_SEEDS = Column("seeds", _record_seeds)
 _METHOD = Column("method", lambda row: NAMES[row.method])
 
 
@@ -111,7 +124,7 @@ LABEL_REACH = RecordTable(
     "states it visits on validation episodes (10 per seed by default; under the evaluation's perturbation) to "
     "the nearest expert state; in the policies' input units (the expert data's per-dimension std), means over "
     "seeds.",
-    [_TASK, _DATA, Column("seeds", lambda row: str(len(row.record["per_seed"]))),
+    [_TASK, _DATA, _SEEDS,
      Column("label reach p50 / p90", _reach), _METHOD, Column("drift p50 / p90", _means(".3g", "drift_p50", "drift_p90")),
      Column("drift beyond the labels' p90 reach", lambda row: f"{100 * row.mean('beyond_reach_fraction'):.0f}%"),
      Column("nearer a label than any expert state", lambda row: f"{100 * row.mean('nearer_label_fraction'):.0f}%")],
