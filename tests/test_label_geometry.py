@@ -46,7 +46,7 @@ def test_a_run_directory_gives_figures_per_seed_and_merges(tmp_path, pendulum_sm
     figures = record["per_seed"]["0"]
     assert 0 < figures["labels"] <= 200 and 0.0 <= figures["nearest_is_previous_fraction"] <= 1.0
     assert 0 < figures["label_slope_p50"] <= figures["label_slope_p90"]
-    assert "| pendulum_cont | our expert | 1 | " in proc.stdout
+    assert "| pendulum_cont | our expert | 0 | " in proc.stdout
     record["per_seed"]["7"] = figures
     out.write_text(json.dumps(record))
     again = subprocess.run(command, capture_output=True, text=True, cwd=REPO_ROOT)

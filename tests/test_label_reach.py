@@ -49,7 +49,7 @@ def test_a_run_directory_gives_figures_for_every_policy_and_seed(tmp_path, pendu
     for method in figures["methods"].values():
         assert method["states"] == 300  # 2 episodes × 500 steps, 300 drawn
         assert 0 <= method["drift_p50"] <= method["drift_p90"] and 0 <= method["beyond_reach_fraction"] <= 1
-    assert "| pendulum_cont | our expert | 1 | " in proc.stdout and "| CCIL |" in proc.stdout
+    assert "| pendulum_cont | our expert | 0 | " in proc.stdout and "| CCIL |" in proc.stdout
     assert "ccil: largest median input offsets" in proc.stdout
     assert all(len(m["input_offset_p50"]) == 3 for m in figures["methods"].values())  # cos θ, sin θ, θ̇
     again = subprocess.run(command, capture_output=True, text=True, cwd=REPO_ROOT)

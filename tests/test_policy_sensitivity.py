@@ -42,7 +42,7 @@ def test_a_run_directory_gives_figures_for_every_method_and_seed(tmp_path, pendu
     figures = record["per_seed"]["0"]
     assert set(figures) == {"bc", "noisebc", "ccil"}
     assert all(v >= 0 and v == v for f in figures.values() for v in f.values())
-    assert "| pendulum_cont | our expert | 1 | CCIL | " in proc.stdout
+    assert "| pendulum_cont | our expert | 0 | CCIL | " in proc.stdout
     # seeds measured in another run directory of the same run key are kept; another key is refused
     record["per_seed"]["7"] = figures
     out.write_text(json.dumps(record))
@@ -51,7 +51,7 @@ def test_a_run_directory_gives_figures_for_every_method_and_seed(tmp_path, pendu
     assert again.returncode == 0, again.stderr[-3000:]
     merged = json.loads(out.read_text())
     assert merged["seeds"] == [0, 7] and merged["per_seed"]["0"] == figures  # a seed's figures are reproducible
-    assert "| pendulum_cont | our expert | 2 | CCIL | " in again.stdout
+    assert "| pendulum_cont | our expert | 0, 7 | CCIL | " in again.stdout
     out.write_text(json.dumps({**merged, "run_key": "another"}))
     refused = subprocess.run([*COMMAND, str(run_dir), "--states", "50", "--out", str(out)],
                              capture_output=True, text=True, cwd=REPO_ROOT)
