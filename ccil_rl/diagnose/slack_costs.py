@@ -22,12 +22,13 @@ import re
 from pathlib import Path
 
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from torchrl.checkpoint import Checkpoint
 
 from ccil_rl.errors import SavedRunError
 from ccil_rl.measure_cli import add_measurement_arguments, run_measurement
-from ccil_rl.objectives.continuity import LipschitzPenalty, Slack
+from ccil_rl.labels.labeler import sampled_transitions
+from ccil_rl.objectives.continuity import LipschitzPenalty
 from ccil_rl.objectives.dynamics import DynamicsLoss
 from ccil_rl.run.factories import make_dynamics_training
 from ccil_rl.saved_runs import load_run_directory, run_identity
@@ -41,12 +42,10 @@ def _quantiles(values: torch.Tensor) -> dict[str, float]:
     return {f"p{round(100 * p)}": float(v) for p, v in zip(QUANTILES, q)}
 
 
-def transition_sample(demos: TensorDictBase, count: int, seed: int) -> TensorDict:
+def transition_sample(demos: TensorDictBase, count: int, seed: int) -> TensorDictBase:
     """``count`` demonstration transitions (all of them when there are fewer), drawn without replacement by ``seed``."""
-    total = demos.shape[0]
-    rows = torch.randperm(total, generator=torch.Generator().manual_seed(seed))[: min(count, total)]
-    return TensorDict({"observation": demos["observation"][rows], "action": demos["action"][rows],
-                       ("next", "observation"): demos["next", "observation"][rows]}, batch_size=[rows.numel()])
+    rows = sampled_transitions(demos.shape[0], count, seed)
+    return (demos if rows is None else demos[rows]).select("observation", "action", ("next", "observation"))
 
 
 def trained_slack_loss(checkpoint: Path, transitions: TensorDictBase, dynamics_cfg) -> DynamicsLoss:
