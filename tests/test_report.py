@@ -281,7 +281,7 @@ def test_label_geometry_records_get_one_row_with_means_over_seeds(tmp_path):
 
 
 def test_a_record_table_names_its_seeds_so_development_rows_read_apart_from_held_out_ones():
-    from ccil_rl.diagnose.records import seed_span
+    from ccil_rl.report.names import seed_span
 
     assert (seed_span([4, 0, 1, 2, 3]), seed_span(list(range(100, 110))), seed_span([0, 1]), seed_span([0, 2, 3])) == \
         ("0–4", "100–109", "0, 1", "0, 2, 3")

@@ -10,7 +10,7 @@ from typing import Any, Callable, Generic, Iterable, NamedTuple
 
 from ccil_rl.report.load import load_records
 from ccil_rl.report.markdown import Column, Row, render
-from ccil_rl.report.names import NAMES, registered, source_label
+from ccil_rl.report.names import NAMES, registered, seed_span, source_label
 
 Record = dict[str, Any]  # one kind's JSON record: ``task``, ``data`` and figures ``per_seed``
 
@@ -50,15 +50,6 @@ class _Seeds(NamedTuple):
 
 _TASK = Column("task", lambda row: row.record["task"])
 _DATA = Column("data", lambda row: source_label(row.record["data"]))
-def seed_span(seeds: list[int]) -> str:
-    """Which seeds a record measured, so development seeds (0–4) read apart from held-out ones (100–109): a run of
-    three or more consecutive seeds as ``first–last``, others listed."""
-    seeds = sorted(seeds)
-    if len(seeds) >= 3 and seeds == list(range(seeds[0], seeds[-1] + 1)):
-        return f"{seeds[0]}–{seeds[-1]}"
-    return ", ".join(map(str, seeds))
-
-
 def _record_seeds(row: _Seeds) -> str:
     return seed_span([int(seed) for seed in row.record["per_seed"]])
 

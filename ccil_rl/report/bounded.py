@@ -11,7 +11,7 @@ from pathlib import Path
 
 from ccil_rl.bounded_scores import bounded_scores
 from ccil_rl.domains.drone import DIVERGENCE_REWARD
-from ccil_rl.report.names import NAMES, data_label, pct, registered
+from ccil_rl.report.names import NAMES, data_label, pct, registered, seed_span
 from ccil_rl.schema import Results
 from ccil_rl.tasks import TASKS
 
@@ -46,7 +46,7 @@ def bounded_table(results: dict[str, Results], directory: Path) -> list[str]:
             success = "" if score["success_rate"] is None else f"{pct(score['success_rate'])} success, "
             cells.append(f"{NAMES[method]} {success}median {score['return_median']:.4g}, "
                          f"{pct(score['diverged_fraction'])} diverged")
-        lines.append(f"- {r['task']} ({data_label(r)}, seeds {r['seeds'][0]}–{r['seeds'][-1]}, "
+        lines.append(f"- {r['task']} ({data_label(r)}, seeds {seed_span(r['seeds'])}, "
                      f"{records[0]['methods'][registered(r['methods'])[0]]['episodes']} episodes per seed): "
                      + "; ".join(cells) + ".")
     if lines:

@@ -42,3 +42,12 @@ def candidate_name(c: Candidate) -> str:
     if c["continuity"] == "none":
         return "unconstrained"
     return f"L̄={c['lipschitz']:g}, λ={c['penalty_weight']:g}, σ={c['sampling_sigma']:g}"
+
+
+def seed_span(seeds: list[int]) -> str:
+    """Which seeds a row measured, so development seeds (0–4) read apart from held-out ones (100–109): a run of
+    three or more consecutive seeds as ``first–last``, others listed."""
+    seeds = sorted(seeds)
+    if len(seeds) >= 3 and seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"{seeds[0]}–{seeds[-1]}"
+    return ", ".join(map(str, seeds))
