@@ -12,7 +12,9 @@ the two rows' committed totals stands in, and where the row has none at all, the
 The ratios come from the rows as committed at ``--rows-at`` (default :data:`BEFORE_THE_RERUN`, the last revision
 before a held-out row of the protocol replaced one), so the projection stays what it was as the rerun's rows land.
 A row whose current results came from a held-out run of the protocol (a ``protocol`` mark naming its record)
-shows its recorded seconds beside the projection: its CPU seconds where the run recorded them.
+shows its recorded seconds beside the projection: its CPU seconds where the run recorded them. A held-out row
+whose domain has no side-by-side seed yet is listed with its recorded seconds alone, and counts in the recorded
+total but not the projected one.
 
 ``python scripts/project_protocol_cost.py [--results results] [--rows-at REV] [--out results/cost/protocol_projection.json]``
 """
@@ -111,24 +113,27 @@ def projection(results_dir: Path, scaled_by: dict[str, dict] | None = None) -> d
     current = committed_rows(results_dir)
     committed = current if scaled_by is None else scaled_by
     benchmarks = results_dir / "benchmarks"
-    rows, missing = [], []
+    rows, recorded_only, missing = [], [], []
     for row, domain in protocol_rows().items():
         representative = REPRESENTATIVES[domain]
         bench = benchmarks / f"end_to_end_{representative}.json"
+        recorded = recorded_seconds(current.get(row))
         if not bench.exists():
             missing.append(row)
+            if recorded is not None:
+                recorded_only.append({"row": row, "recorded_core_h": recorded / 3600})
             continue
         old = {name: per_seed_stages(committed[name]) if name in committed else None for name in (row, representative)}
         seed, how = project_row(side_by_side_seed(json.loads(bench.read_text())), old[row], old[representative])
-        recorded = recorded_seconds(current.get(row))
         rows.append({"row": row, "representative": representative, "scaled": how,
                      "projected_seed_s": seed, "projected_core_h": SEEDS * sum(seed.values()) / 3600,
                      "recorded_core_h": None if recorded is None else recorded / 3600})
     by_stage = {stage: SEEDS * sum(r["projected_seed_s"].get(stage, 0.0) for r in rows) / 3600 for stage in STAGES}
     return {"seeds": SEEDS, "rows": rows, "projected_core_h": sum(r["projected_core_h"] for r in rows),
             "projected_core_h_by_stage": by_stage,
-            "recorded_core_h": sum(r["recorded_core_h"] or 0.0 for r in rows),
-            "rows_recorded": sum(r["recorded_core_h"] is not None for r in rows),
+            "recorded_core_h": sum(r["recorded_core_h"] or 0.0 for r in [*rows, *recorded_only]),
+            "rows_recorded": sum(r["recorded_core_h"] is not None for r in [*rows, *recorded_only]),
+            "rows_recorded_not_projected": recorded_only,
             "rows_without_a_measured_representative": missing}
 
 
@@ -137,7 +142,9 @@ def table(result: dict) -> str:
     for r in result["rows"]:
         recorded = f"{r['recorded_core_h']:.2f}" if r["recorded_core_h"] is not None else ""
         lines.append(f"| {r['row']} | {r['representative']} | {r['projected_core_h']:.2f} | {recorded} |")
-    lines.append(f"| **all {len(result['rows'])} rows** | | **{result['projected_core_h']:.1f}** | "
+    for r in result["rows_recorded_not_projected"]:
+        lines.append(f"| {r['row']} | (not yet) | | {r['recorded_core_h']:.2f} |")
+    lines.append(f"| **all {len(result['rows'])} projected rows** | | **{result['projected_core_h']:.1f}** | "
                  f"{result['recorded_core_h']:.1f} ({result['rows_recorded']} rows) |")
     lines.append("\nBy stage: " + ", ".join(f"{stage} {hours:.1f}" for stage, hours in
                                            sorted(result["projected_core_h_by_stage"].items(), key=lambda x: -x[1])))

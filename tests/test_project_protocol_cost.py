@@ -93,3 +93,13 @@ def test_a_recorded_row_counts_its_cpu_seconds_where_it_has_them(results_dir):
     _write(results_dir / "pendulum_cont.json", held_out)
     (row,) = [r for r in projector.projection(results_dir)["rows"] if r["row"] == "pendulum_cont"]
     assert row["recorded_core_h"] == pytest.approx(0.5)
+
+
+def test_a_held_out_row_without_a_measured_representative_counts_in_the_recorded_total_only(results_dir):
+    held_out = {**_committed(10, dynamics=360.0, policies=3240.0), "protocol": {"record": "x"}}
+    _write(results_dir / "hopper.json", held_out)
+    result = projector.projection(results_dir)
+    assert result["rows_recorded_not_projected"] == [{"row": "hopper", "recorded_core_h": pytest.approx(1.0)}]
+    assert result["recorded_core_h"] == pytest.approx(1.0) and result["rows_recorded"] == 1
+    assert "hopper" in result["rows_without_a_measured_representative"]
+    assert "| hopper | (not yet) | | 1.00 |" in projector.table(result)
