@@ -77,19 +77,24 @@ def load_tensors(path: str | os.PathLike) -> dict[str, Any] | None:
 
 
 @contextmanager
-def file_lock(path: str | os.PathLike) -> Iterator[None]:
+def file_lock(path: str | os.PathLike, *, wait: bool = True) -> Iterator[bool]:
     """Hold an exclusive ``flock`` on ``path`` (created if needed) for the duration of the block.
 
     Jobs that share a run directory take the same lock before computing one cached item, so the second
     job waits and then reuses what the first wrote instead of writing the same files concurrently.
-    The lock is released by the kernel if its holder is killed.
+    With ``wait=False`` the block runs at once and is told (``as held``) whether it holds the lock: False when
+    another job has it. The lock is released by the kernel if its holder is killed.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
         try:
-            yield
+            fcntl.flock(handle, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            yield False
+            return
+        try:
+            yield True
         finally:
             fcntl.flock(handle, fcntl.LOCK_UN)
 

@@ -1,5 +1,5 @@
 """A run killed with SIGKILL in the middle of any stage resumes and writes the results of an uninterrupted run;
-jobs sharing a run directory compute each seed once.
+jobs sharing a run directory compute each seed once, and work on different seeds.
 
 The kills are triggered by the artefacts a stage writes (its first checkpoint, its saved weights), so each
 lands while that stage or the next one is running; whatever the exact moment, the resumed results must be
@@ -132,6 +132,32 @@ def test_concurrent_jobs_on_one_run_directory_compute_each_seed_once(uninterrupt
     for timings in ("timings_s", "cpu_timings_s"):
         seed0.pop(timings), reference.pop(timings)
     assert seed0 == reference
+
+
+def test_a_job_leaves_a_seed_another_job_holds_for_last_and_computes_the_next_one_meanwhile(uninterrupted, tmp_path):
+    import fcntl
+
+    run_dir = tmp_path / "shared"
+    (run_dir / "cache").mkdir(parents=True)
+    with open(run_dir / "cache" / "seed0.lock", "a") as held:  # another job computing seed 0
+        fcntl.flock(held, fcntl.LOCK_EX)
+        job = _start(run_dir, "seeds=[0,1]")
+        deadline = time.monotonic() + 600
+        while not (run_dir / "seeds" / "seed1.json").exists():
+            assert job.poll() is None, job.communicate()[1][-3000:]
+            assert time.monotonic() < deadline, "seed 1 was never computed while seed 0 was held"
+            time.sleep(0.1)
+        assert not (run_dir / "seeds" / "seed0.json").exists() and job.poll() is None  # waiting for seed 0
+        fcntl.flock(held, fcntl.LOCK_UN)
+    _, log = job.communicate(timeout=600)
+    assert job.returncode == 0, log[-3000:]
+    assert log.index("[pendulum_cont seed 1] training") < log.index("[pendulum_cont seed 0] training")
+    seed0 = json.loads((run_dir / "seeds" / "seed0.json").read_text())
+    reference = json.loads((uninterrupted / "seeds" / "seed0.json").read_text())
+    for timings in ("timings_s", "cpu_timings_s"):
+        seed0.pop(timings), reference.pop(timings)
+    assert seed0 == reference  # computed after another seed in the same process, the same record
+    assert json.loads((run_dir / "results.json").read_text())["seeds"] == [0, 1]
 
 
 def test_a_seed_record_merges_with_the_seeds_an_earlier_file_holds_and_refuses_another_measurement(tmp_path):

@@ -70,7 +70,7 @@ def _run(cfg: DictConfig, run_dir: Path) -> dict:
                                 demos["action"].shape[-1], available=memory.available_memory())
     # finished seeds are reused only for the same config and the very same demonstrations
     digest = run_key(cfg, demos)
-    per_seed = [finished_seed(cfg, task, demos, seed, run_dir, digest) for seed in seeds]
+    per_seed = finished_seeds(cfg, task, demos, seeds, run_dir, digest)
     timings.update(gathered_timings(per_seed))  # the seeds' compute, reused ones included
     timings["total"] = time.perf_counter() - start  # this run's wall-clock: small when every seed was reused
     results = aggregate(cfg, task, seeds, per_seed, demos, dict(timings))
@@ -90,12 +90,24 @@ def check_writable(run_dir: Path) -> None:
         raise ConfigError(f"hydra.run.dir: cannot write to '{run_dir}' ({err.strerror})") from None
 
 
-def finished_seed(cfg: DictConfig, task: TaskSpec, demos: TensorDictBase, seed: int, run_dir: Path, digest: str) -> dict:
+def finished_seeds(cfg: DictConfig, task: TaskSpec, demos: TensorDictBase, seeds: list[int], run_dir: Path,
+                   digest: str) -> list[dict]:
+    """The records of ``seeds``, in their order. A seed another job sharing the run directory is computing is
+    left for last and then waited for, so jobs started on the same seeds work on different ones."""
+    records = {seed: finished_seed(cfg, task, demos, seed, run_dir, digest, wait=False) for seed in seeds}
+    return [records[seed] or finished_seed(cfg, task, demos, seed, run_dir, digest) for seed in seeds]
+
+
+def finished_seed(cfg: DictConfig, task: TaskSpec, demos: TensorDictBase, seed: int, run_dir: Path, digest: str,
+                  *, wait: bool = True) -> dict | None:
     """The record of ``seed``: reused from ``seeds/seed<N>.json`` when it was made under run key ``digest``
-    (and ``resume`` is on), else computed and written there."""
+    (and ``resume`` is on), else computed and written there. ``wait=False``: None when another job holds the
+    seed's lock."""
     seed_file = run_dir / "seeds" / f"seed{seed}.json"
     cache = SeedCache(run_dir / "cache" / digest / f"seed{seed}")
-    with file_lock(run_dir / "cache" / f"seed{seed}.lock"):
+    with file_lock(run_dir / "cache" / f"seed{seed}.lock", wait=wait) as held:
+        if not held:
+            return None
         record = load_finished_seed(seed_file, digest) if cfg.resume else None
         if record is None:
             if not cfg.resume:
