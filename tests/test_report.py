@@ -57,7 +57,8 @@ def test_table_has_one_row_per_results_file_with_ci_and_normalised_score(workspa
     for name, row in zip(loaded, table[2:]):
         r = loaded[name]
         lo, hi = r["methods"]["ccil"]["return_summary"]["ci95"]
-        assert f"[{lo:.0f}, {hi:.0f}]" in row
+        d = report.summary.return_decimals(r)
+        assert f"[{lo:.{d}f}, {hi:.{d}f}]" in row
         reference = json.loads((results / "references" / f"{name}.json").read_text())
         expert, source = report.expert_score(r)
         score = report.normalised(r["methods"]["ccil"]["return_mean"], reference["return_mean"], expert)
@@ -77,10 +78,12 @@ def test_a_held_out_run_that_overrode_its_selection_record_is_marked_in_the_tabl
 def test_a_held_out_run_that_varied_a_recorded_field_on_purpose_names_it_in_the_table(workspace):
     results, _ = workspace
     loaded = report.load_results(results)
-    name = next(iter(loaded))
+    name = next(name for name, r in loaded.items() if not (r.get("protocol") or {}).get("varied"))
+    marked = lambda: {row.split(" | ")[0].strip("| ") for row in report.main_table(loaded, results).splitlines()[2:]
+                      if "(varied: labels.solver)" in row}
+    before = marked()
     loaded[name]["protocol"] = {"record": "results/selection/x.json", "overridden": None, "varied": ["labels.solver"]}
-    rows = report.main_table(loaded, results).splitlines()[2:]
-    assert sum("(varied: labels.solver)" in row for row in rows) == 1
+    assert marked() - before == {loaded[name]["task"]}
 
 
 def test_normalised_score_anchors():
@@ -385,3 +388,14 @@ def test_each_selection_axis_gets_a_row_with_its_winner_in_bold_and_an_option_th
                    "labels=disturbed_action: does not fit in memory |")
     assert note.startswith("Development seeds 0, 1, 2, 3, 4")
     assert choices_table(tmp_path / "none") == []
+
+
+def test_a_row_of_returns_near_one_shows_three_significant_figures_and_a_row_in_the_thousands_whole_numbers():
+    from ccil_rl.report.summary import return_decimals
+
+    row = lambda expert, *means: {"expert": {"return_mean": expert}, "methods": {f"m{i}": {"return_mean": m}
+                                                                               for i, m in enumerate(means)}}
+    assert return_decimals(row(-0.749, -0.779, -0.880)) == 3  # drone_hover: -0.880, not "-1"
+    assert return_decimals(row(-12.0, -10349.0)) == 0  # the largest return sets the scale
+    assert return_decimals(row(None, 45.0, 12.0)) == 1
+    assert return_decimals(row(3694.0, 3440.0)) == 0 and return_decimals(row(None, 0.0)) == 0

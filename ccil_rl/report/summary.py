@@ -2,6 +2,7 @@
 success at the last step, per-seed returns); shared by ``results/README.md`` and the project README."""
 from __future__ import annotations
 
+import math
 from functools import partial
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -28,18 +29,28 @@ class _Row(NamedTuple):
     reference: dict[str, Any] | None  # the random policy's, for the normalised scores
 
 
+def return_decimals(result: Results) -> int:
+    """Decimals that give a row's returns three significant figures at its own scale (the largest mean return of
+    its expert and methods): none from 100 up, so ``-0.856`` on a task whose returns are all near -1 is not "-1"."""
+    means = [m["return_mean"] for m in result["methods"].values()] + [result["expert"]["return_mean"]]
+    scale = max((abs(x) for x in means if x is not None), default=0.0)
+    return 0 if scale >= 100 or scale == 0 else 2 - math.floor(math.log10(scale))
+
+
 def _method_cell(method: str, row: _Row) -> str:
     m: MethodResult | None = row.result["methods"].get(method)
     if m is None:
         return "–"
     lo, hi = m["return_summary"]["ci95"]
     success = "" if m["success_rate"] is None else f", {pct(m['success_rate'])}"
-    return f"{m['return_mean']:.0f} ± {m['return_std']:.0f} [{lo:.0f}, {hi:.0f}]{success}"
+    d = return_decimals(row.result)
+    return f"{m['return_mean']:.{d}f} ± {m['return_std']:.{d}f} [{lo:.{d}f}, {hi:.{d}f}]{success}"
 
 
 def _comparison_cell(key: str, row: _Row) -> str:
     c: Comparison | None = row.result["comparisons"].get(key)
-    return "–" if c is None else f"{c['mean_difference']:+.0f} ({c['wins']}/{c['seeds']}, p = {c['p_value']:.2f})"
+    d = return_decimals(row.result)
+    return "–" if c is None else f"{c['mean_difference']:+.{d}f} ({c['wins']}/{c['seeds']}, p = {c['p_value']:.2f})"
 
 
 def _expert_cell(row: _Row) -> str:
@@ -47,8 +58,8 @@ def _expert_cell(row: _Row) -> str:
     if expert["return_mean"] is None:
         return "–"
     if expert.get("source") == "demonstrations":
-        return f"{expert['return_mean']:.0f} (demonstrations)"
-    return f"{expert['return_mean']:.0f}" + ("" if expert["success_rate"] is None else f", {pct(expert['success_rate'])}")
+        return f"{expert['return_mean']:.{return_decimals(row.result)}f} (demonstrations)"
+    return f"{expert['return_mean']:.{return_decimals(row.result)}f}" + ("" if expert["success_rate"] is None else f", {pct(expert['success_rate'])}")
 
 
 def _seeds_cell(row: _Row) -> str:
@@ -121,7 +132,8 @@ def verdicts(results: dict[str, Results]) -> list[str]:
             verdict = "higher" if comp["mean_difference"] > 0 else "lower"
             significance = "significant at 5%" if comp["p_value"] < 0.05 else "not significant at 5%"
             lines.append(f"- {r['task']} ({data_label(r)}): {NAMES[method]}'s mean return is {verdict} than "
-                         f"{NAMES[baseline]}'s by {abs(comp['mean_difference']):.0f} ({comp['wins']}/{comp['seeds']} seeds, "
+                         f"{NAMES[baseline]}'s by {abs(comp['mean_difference']):.{return_decimals(r)}f} "
+                         f"({comp['wins']}/{comp['seeds']} seeds, "
                          f"p = {comp['p_value']:.3f}, {significance}).")
     return lines
 
@@ -157,7 +169,7 @@ def per_seed_lines(results: dict[str, Results]) -> list[str]:
     for r in results.values():
         lines.append(f"- **{r['task']}** ({data_label(r)}), seeds {r['seeds']}:")
         for method in registered(r["methods"]):
-            values = ", ".join(f"{p['return_mean']:.0f}" for p in r["methods"][method]["per_seed"])
+            values = ", ".join(f"{p['return_mean']:.{return_decimals(r)}f}" for p in r["methods"][method]["per_seed"])
             lines.append(f"  - {NAMES[method]}: {values}")
     return lines
 
