@@ -57,7 +57,9 @@ def test_the_report_scores_each_drone_row_from_its_per_seed_records(tmp_path):
     rows = [line for line in bounded_table(load_results(results), results) if line.startswith("- ")]
     assert len(rows) == 1 and rows[0].startswith("- drone_hover")  # hopper declares no divergence
     before = _bc_share(raw)
-    assert f"BC 0% success, median" in rows[0] and f"{pct(before)} diverged; NoiseBC" in rows[0]
+    episodes = [json.loads(p.read_text())["methods"]["bc"]["success"] for p in raw.glob("seed*.json")]
+    success = sum(map(sum, episodes)) / sum(map(len, episodes))  # pooled over every episode of every seed
+    assert f"BC {pct(success)} success, median" in rows[0] and f"{pct(before)} diverged; NoiseBC" in rows[0]
     # every BC episode of the first seed diverges: the share rises by that seed's episodes that had not
     path = sorted(raw.glob("seed*.json"))[0]
     record = json.loads(path.read_text())
