@@ -226,6 +226,15 @@ def test_a_selection_for_another_data_source_applies_to_that_source_only():
     assert (ours.noisebc.sigma, ours.labels.solver) == (0.01, "explicit")
 
 
+def test_walker2d_on_the_papers_data_composes_the_policy_class_its_record_chose_as_the_group_option_sets_it():
+    """conf/task_data/walker2d_d4rl_paper.yaml writes out conf/policy/mlp64.yaml's fields (an interpolated config
+    cannot override a group); they must stay what choosing the option gives, and leave walker2d on our data alone."""
+    paper = compose_config(["task=walker2d", "data=d4rl_paper"])
+    chosen = compose_config(["task=walker2d", "data=d4rl_paper", "policy=mlp64"])
+    assert paper.policy == chosen.policy and paper.policy.hidden == [64, 64]
+    assert compose_config(["task=walker2d"]).policy.name == "release"
+
+
 def test_runs_sharing_a_cache_train_each_dynamics_model_once_and_get_the_same_figures(tmp_path):
     """Two label settings over one shared cache: one dynamics model per seed between them, and each run's figures
     equal to the same run with its own cache."""
