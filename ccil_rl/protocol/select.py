@@ -135,8 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     record = select(args.overrides, runs, say=lambda m: print(f"[select {cfg.task.name}] {m}", file=sys.stderr),
                     finished=finished)
     write_json(path, {**(read_json(path) or {}), "protocol": record})
-    if finished.exists():
-        shutil.rmtree(finished)  # the record holds the same figures
+    shutil.rmtree(finished, ignore_errors=True)  # the record holds the same figures (another job may have gone first)
     print(f"wrote {path}; set in {winners_config(cfg)}: {' '.join(record['chosen_overrides']) or 'nothing'}")
     return 0
 
