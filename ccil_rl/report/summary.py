@@ -57,9 +57,10 @@ def _expert_cell(row: _Row) -> str:
     expert = row.result["expert"]
     if expert["return_mean"] is None:
         return "–"
+    d = return_decimals(row.result)
     if expert.get("source") == "demonstrations":
-        return f"{expert['return_mean']:.{return_decimals(row.result)}f} (demonstrations)"
-    return f"{expert['return_mean']:.{return_decimals(row.result)}f}" + ("" if expert["success_rate"] is None else f", {pct(expert['success_rate'])}")
+        return f"{expert['return_mean']:.{d}f} (demonstrations)"
+    return f"{expert['return_mean']:.{d}f}" + ("" if expert["success_rate"] is None else f", {pct(expert['success_rate'])}")
 
 
 def _seeds_cell(row: _Row) -> str:
@@ -168,8 +169,9 @@ def per_seed_lines(results: dict[str, Results]) -> list[str]:
     lines = []
     for r in results.values():
         lines.append(f"- **{r['task']}** ({data_label(r)}), seeds {r['seeds']}:")
+        d = return_decimals(r)
         for method in registered(r["methods"]):
-            values = ", ".join(f"{p['return_mean']:.{return_decimals(r)}f}" for p in r["methods"][method]["per_seed"])
+            values = ", ".join(f"{p['return_mean']:.{d}f}" for p in r["methods"][method]["per_seed"])
             lines.append(f"  - {NAMES[method]}: {values}")
     return lines
 
