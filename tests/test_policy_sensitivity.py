@@ -29,6 +29,17 @@ def test_linear_policy_has_its_matrix_norm_and_the_perturbation_change():
     narrow = torch.full((2,), 0.01)  # the executed (clipped) action cannot move further than the box allows
     clipped = policy_sensitivity.sensitivity(net, states, [0.5], -narrow, narrow, torch.Generator().manual_seed(2))
     assert clipped["action_change_mean@0.5"] <= 0.02 * 2 ** 0.5 + 1e-7
+    assert "expert_action_error_mean" not in figures  # measured only where the expert's actions are given
+
+
+def test_expert_action_error_is_the_executed_actions_mean_distance_from_the_experts():
+    net = nn.Linear(2, 2, bias=False).requires_grad_(False)
+    net.weight.copy_(torch.eye(2))
+    states = torch.tensor([[0.5, 0.0], [2.0, 0.0]])
+    expert = torch.tensor([[0.5, 0.3], [0.0, 0.0]])
+    box = torch.ones(2)  # the second state's action (2, 0) is executed as (1, 0)
+    figures = policy_sensitivity.sensitivity(net, states, [], -box, box, torch.Generator().manual_seed(0), expert)
+    assert abs(figures["expert_action_error_mean"] - (0.3 + 1.0) / 2) < 1e-6
 
 
 def test_a_run_directory_gives_figures_for_every_method_and_seed(tmp_path, pendulum_smoke_run):

@@ -75,12 +75,21 @@ def _action_changes(row: _Seeds) -> str:
     return " / ".join(f"{row.mean(f'action_change_mean@{s:g}'):.3g}" for s in row.record["observation_levels"])
 
 
+def _expert_action_error(row: _Seeds) -> str:
+    """The mean over seeds of the policy's distance from the expert's action; "–" for records made before it."""
+    if not all("expert_action_error_mean" in p for p in row.per):
+        return "–"
+    return f"{row.mean('expert_action_error_mean'):.3g}"
+
+
 POLICY_SENSITIVITY = RecordTable(
     "sensitivity",
     "Policy sensitivity on the expert's states (`python -m ccil_rl.diagnose policy_sensitivity` on a run's "
-    "saved policies): the Jacobian's spectral norm `‖∂π/∂s‖₂` in raw observation units, and the executed "
-    "action's change under the sweep's observation perturbation `(1 − σ)·s + σ·ξ`; means over seeds.",
+    "saved policies): the Jacobian's spectral norm `‖∂π/∂s‖₂` in raw observation units, the executed action's "
+    "distance from the expert's `‖π(s) − a*‖`, and its change under the sweep's observation perturbation "
+    "`(1 − σ)·s + σ·ξ`; means over seeds.",
     [_TASK, _DATA, _SEEDS, _METHOD, Column("‖∂π/∂s‖₂", _means(".3g", "jacobian_norm_mean")),
+     Column("‖π(s) − a*‖", _expert_action_error),
      Column("σ", lambda row: " / ".join(f"{s:g}" for s in row.record["observation_levels"])),
      Column("‖Δa‖ at each σ", _action_changes)],
     lambda record: _per_method(record, lambda seed: seed))
