@@ -258,14 +258,19 @@ def test_bound_selection_gets_a_table_and_a_plot(workspace):
 
 def test_sensitivity_records_get_one_row_per_method_with_means_over_seeds(tmp_path):
     record = {"task": "metaworld_push", "data": "expert", "observation_levels": [0.01, 0.1], "seeds": [1, 2], "per_seed": {
-        str(seed): {m: {"jacobian_norm_mean": base * seed, "action_change_mean@0.01": 0.1 * seed,
-                        "action_change_mean@0.1": 1.0 * seed} for m, base in (("bc", 10.0), ("ccil", 20.0))}
+        str(seed): {m: {"jacobian_norm_mean": base * seed, "expert_action_error_mean": base / 100 * seed,
+                        "action_change_mean@0.01": 0.1 * seed, "action_change_mean@0.1": 1.0 * seed}
+                    for m, base in (("bc", 10.0), ("ccil", 20.0))}
         for seed in (1, 2)}}
     (tmp_path / "sensitivity").mkdir()
     (tmp_path / "sensitivity" / "metaworld_push.json").write_text(json.dumps(record))
     lines = POLICY_SENSITIVITY.table(tmp_path)
-    assert lines[-2:] == ["| metaworld_push | our expert | 1, 2 | BC | 15 | 0.01 / 0.1 | 0.15 / 1.5 |",
-                          "| metaworld_push | our expert | 1, 2 | CCIL | 30 | 0.01 / 0.1 | 0.15 / 1.5 |"]  # no NoiseBC row: none measured
+    assert lines[-2:] == ["| metaworld_push | our expert | 1, 2 | BC | 15 | 0.15 | 0.01 / 0.1 | 0.15 / 1.5 |",
+                          "| metaworld_push | our expert | 1, 2 | CCIL | 30 | 0.3 | 0.01 / 0.1 | 0.15 / 1.5 |"]  # no NoiseBC row: none measured
+    for figures in record["per_seed"]["2"].values():  # a seed measured before the expert-action figure existed
+        del figures["expert_action_error_mean"]
+    (tmp_path / "sensitivity" / "metaworld_push.json").write_text(json.dumps(record))
+    assert POLICY_SENSITIVITY.table(tmp_path)[-1] == "| metaworld_push | our expert | 1, 2 | CCIL | 30 | – | 0.01 / 0.1 | 0.15 / 1.5 |"
     assert POLICY_SENSITIVITY.table(tmp_path / "nothing") == []
 
 
