@@ -142,9 +142,31 @@ def test_with_five_seeds_the_findings_say_no_difference_can_be_significant():
     up = [9.0, 10.0, 11.0, 10.0, 10.0]
     curve = _hand_made({"bc": {1: up, 2: up}, "noisebc": {1: up, 2: [0.0] * 5}})
     lines = curve_report.findings(curve)
-    assert lines[0].endswith("significant at no count; the two do not differ significantly at any count (1, 2).")
+    assert lines[0].endswith("significant at no count; the two do not differ significantly at any count (1, 2) "
+                             "(CCIL is ahead on every seed at 1, 2).")
+    assert lines[1].endswith("the two do not differ significantly at any count (1, 2) (CCIL is ahead on every seed at 1).")
+
+
+def test_without_significance_the_findings_name_the_counts_won_and_lost_on_every_seed():
+    up, down, mixed = [9.0, 10.0, 11.0, 10.0, 10.0], [-1.0] * 5, [5.0, -5.0, 5.0, -5.0, 0.0]
+    curve = _hand_made({"bc": {1: down, 2: up, 5: mixed}, "noisebc": {1: mixed, 2: mixed, 5: mixed}})
+    lines = curve_report.findings(curve)
+    assert lines[0].endswith("(1, 2, 5) (CCIL is ahead on every seed at 2 and behind on every seed at 1).")
+    assert lines[1].endswith("the two do not differ significantly at any count (1, 2, 5).")  # a tie is no seed won
     assert lines[-1] == ("- toy (our expert): with 5 seed(s) the test's smallest p-value is 0.062, so no difference "
                          "can be significant at 5%.")
+
+
+def test_a_count_where_every_method_fails_is_drawn_at_the_floor_with_its_score_written():
+    import matplotlib.pyplot as plt
+    curve = _hand_made({"bc": {1: [-3000.0] * 5, 2: [10.0] * 5}, "noisebc": {1: [0.0] * 5, 2: [0.0] * 5}})
+    fig, ax = plt.subplots()
+    curve_report.draw_curve(ax, curve)
+    ccil = next(line for line in ax.get_lines() if line.get_label() == "CCIL")
+    assert list(ccil.get_ydata()) == [curve_report.FLOOR, 0.1]  # -30 normalised is drawn at the floor
+    assert ax.get_ylim()[0] == curve_report.FLOOR - 0.05
+    assert [a.get_text() for a in ax.texts] == ["-30", "-30"]  # NoiseBC's score there (CCIL − 0) as well
+    plt.close(fig)
 
 
 def test_a_curve_without_an_expert_score_is_drawn_in_returns(tmp_path):

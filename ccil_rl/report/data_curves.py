@@ -23,7 +23,7 @@ from ccil_rl.methods import comparisons  # noqa: E402
 from ccil_rl.report.load import load_records  # noqa: E402
 from ccil_rl.report.markdown import Column, render  # noqa: E402
 from ccil_rl.report.names import NAMES, data_label, registered  # noqa: E402
-from ccil_rl.report.plots import save_figure  # noqa: E402
+from ccil_rl.report.plots import FLOOR, save_figure  # noqa: E402
 from ccil_rl.report.scores import expert_score, normalised  # noqa: E402
 from ccil_rl.stats import paired_permutation_test, summarize  # noqa: E402
 
@@ -43,12 +43,19 @@ class Scale(NamedTuple):
     random: float | None
 
 
+NORMALISED = "normalised score"  # the label of a curve drawn in normalised scores
+
+
 class Difference(NamedTuple):
-    """``method − baseline`` at one count: mean per-seed difference of scores and the test's p-value."""
+    """``method − baseline`` at one count: mean per-seed difference of scores, the test's p-value, the number of
+    seeds on which the method is ahead and on which it is behind, and the seeds compared."""
 
     demos: int
     mean: float
     p_value: float
+    ahead: int
+    behind: int
+    seeds: int
 
 
 def load_curves(directory: Path) -> list[Curve]:
@@ -62,7 +69,7 @@ def scale(curve: Curve) -> Scale:
     random = curve["random"]["return_mean"]
     if normalised(0.0, random, expert) is None:
         return Scale(lambda r: r, "return per episode", expert, random)
-    return Scale(lambda r: normalised(r, random, expert), "normalised score", 1.0, 0.0)
+    return Scale(lambda r: normalised(r, random, expert), NORMALISED, 1.0, 0.0)
 
 
 def methods(curve: Curve) -> list[str]:
@@ -81,8 +88,10 @@ def differences(curve: Curve, method: str, baseline: str) -> list[Difference]:
     for point in curve["points"]:
         a, b = seed_returns(point, method), seed_returns(point, baseline)
         seeds = sorted(a.keys() & b.keys())
-        mean = sum(score(a[s]) - score(b[s]) for s in seeds) / len(seeds)
-        out.append(Difference(point["demos"], mean, paired_permutation_test([a[s] for s in seeds], [b[s] for s in seeds])))
+        gaps = [score(a[s]) - score(b[s]) for s in seeds]
+        out.append(Difference(point["demos"], sum(gaps) / len(seeds),
+                              paired_permutation_test([a[s] for s in seeds], [b[s] for s in seeds]),
+                              sum(g > 0 for g in gaps), sum(g < 0 for g in gaps), len(seeds)))
     return out
 
 
@@ -95,8 +104,20 @@ def _counts(values: list[int]) -> str:
     return ", ".join(str(n) for n in values)
 
 
+def unanimous(found: list[Difference], method: str) -> str:
+    """Where the counts are not significant, the ones at which ``method`` is ahead (or behind) on every seed: the
+    strongest result too few seeds can give ("" when there are none)."""
+    quiet = [d for d in found if d.p_value >= ALPHA]
+    ahead = [d.demos for d in quiet if d.ahead == d.seeds]
+    behind = [d.demos for d in quiet if d.behind == d.seeds]
+    parts = ([f"ahead on every seed at {_counts(ahead)}"] if ahead else []) + (
+        [f"behind on every seed at {_counts(behind)}"] if behind else [])
+    return f" ({NAMES[method]} is {' and '.join(parts)})" if parts else ""
+
+
 def pair_finding(curve: Curve, method: str, baseline: str) -> str:
-    """In words: where ``method`` is significantly better (and worse) than ``baseline``, and where they meet."""
+    """In words: where ``method`` is significantly better (and worse) than ``baseline``, where they meet, and where
+    without significance it is ahead or behind on every seed."""
     found = differences(curve, method, baseline)
     better = [d.demos for d in found if d.p_value < ALPHA and d.mean > 0]
     worse = [d.demos for d in found if d.p_value < ALPHA and d.mean < 0]
@@ -113,7 +134,7 @@ def pair_finding(curve: Curve, method: str, baseline: str) -> str:
     else:
         meet = next(n for n in curve["demos"] if n > differ[-1])
         meeting = f"they meet from {meet} demonstrations on (no significant difference at {meet} or more)"
-    return f"- {curve['task']} ({data_label(curve)}): {advantage}; {meeting}."
+    return f"- {curve['task']} ({data_label(curve)}): {advantage}; {meeting}{unanimous(found, method)}."
 
 
 def findings(curve: Curve) -> list[str]:
@@ -171,9 +192,39 @@ def section(directory: Path, image: str, *, tables: bool) -> list[str]:
     return [INTRO, "", *body, f"![data-efficiency curves]({image})"]
 
 
+def draw_curve(ax, curve: Curve) -> None:
+    """One curve's panel: each method's mean score with its 95% bootstrap CI against the demonstration count (log
+    axis), expert and random as horizontal lines. Normalised scores far below the random policy's (a count where
+    every method fails) are drawn at the summary plot's floor with their value written, so that the counts where
+    the methods differ stay readable."""
+    s = scale(curve)
+    floor = FLOOR if s.label == NORMALISED else -math.inf
+    for i, method in enumerate(methods(curve)):
+        summaries = [summarize([s.score(r) for r in seed_returns(p, method).values()]) for p in curve["points"]]
+        means = [x["mean"] for x in summaries]
+        ax.plot(curve["demos"], [max(m, floor) for m in means], marker="o", color=f"C{i}", label=NAMES[method])
+        ax.fill_between(curve["demos"], [max(x["ci95"][0], floor) for x in summaries],
+                        [max(x["ci95"][1], floor) for x in summaries], color=f"C{i}", alpha=0.2)
+        for n, m in zip(curve["demos"], means):
+            if m < floor:
+                ax.annotate(f"{m:.3g}", (n, floor), textcoords="offset points", xytext=(4, 4 + 9 * i),
+                            fontsize=7, color=f"C{i}")
+    for value, name, style in ((s.expert, "expert", "--"), (s.random, "random", ":")):
+        if value is not None:
+            ax.axhline(value, color="gray", linestyle=style, linewidth=1, label=name)
+    if floor > -math.inf and ax.get_ylim()[0] < floor:
+        ax.set_ylim(bottom=floor - 0.05)
+    ax.set_xscale("log")
+    ax.set_xticks(curve["demos"], [str(n) for n in curve["demos"]])
+    ax.minorticks_off()
+    ax.set_xlabel("demonstration episodes")
+    ax.set_ylabel(s.label)
+    ax.set_title(f"{curve['task']} ({data_label(curve)})", fontsize=10)
+    ax.legend(fontsize=7)
+
+
 def plot_data_curves(directory: Path, path: Path) -> bool:
-    """One panel per curve of ``directory``: each method's mean score with its 95% bootstrap CI against the
-    demonstration count (log axis), expert and random as horizontal lines; False (nothing drawn) without curves."""
+    """One panel per curve of ``directory`` (:func:`draw_curve`); False (nothing drawn) without curves."""
     curves = load_curves(directory)
     if not curves:
         return False
@@ -183,21 +234,6 @@ def plot_data_curves(directory: Path, path: Path) -> bool:
     for ax in axes.flat[len(curves):]:
         ax.set_visible(False)
     for ax, curve in zip(axes.flat, curves):
-        s = scale(curve)
-        for i, method in enumerate(methods(curve)):
-            summaries = [summarize([s.score(r) for r in seed_returns(p, method).values()]) for p in curve["points"]]
-            ax.plot(curve["demos"], [x["mean"] for x in summaries], marker="o", color=f"C{i}", label=NAMES[method])
-            ax.fill_between(curve["demos"], [x["ci95"][0] for x in summaries], [x["ci95"][1] for x in summaries],
-                            color=f"C{i}", alpha=0.2)
-        for value, name, style in ((s.expert, "expert", "--"), (s.random, "random", ":")):
-            if value is not None:
-                ax.axhline(value, color="gray", linestyle=style, linewidth=1, label=name)
-        ax.set_xscale("log")
-        ax.set_xticks(curve["demos"], [str(n) for n in curve["demos"]])
-        ax.minorticks_off()
-        ax.set_xlabel("demonstration episodes")
-        ax.set_ylabel(s.label)
-        ax.set_title(f"{curve['task']} ({data_label(curve)})", fontsize=10)
-        ax.legend(fontsize=7)
+        draw_curve(ax, curve)
     save_figure(fig, path)
     return True
