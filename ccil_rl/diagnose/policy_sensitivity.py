@@ -1,4 +1,4 @@
-"""How strongly each trained policy's action reacts to its observation, and how far it is from the expert's, on the expert's states (no training).
+"""How steep each trained policy is, and how far from the expert's actions, on the expert's states (no training).
 
 ``python -m ccil_rl.diagnose policy_sensitivity RUN_DIR [--out results/sensitivity/<task>.json] [--states 5000]``
 
@@ -9,13 +9,14 @@ demonstrations' states ``s``, it measures
 - the executed action's distance from the expert's own action there, ``‖clip(π(s)) − a*‖`` (how well the policy
   fits its demonstrations, which the labels it was also trained on may pull it away from);
 - the executed action's change ``‖clip(π(s̃)) − clip(π(s))‖`` under the robustness sweep's observation
-  perturbation ``s̃ = (1 − σ)·s + σ·ξ``, ``ξ ~ N(0, I)`` (:func:`ccil_rl.transforms.perturb_observation`, as in the sweep), at
-  the sweep's levels (``robustness.levels`` of the run's config).
+  perturbation ``s̃ = (1 − σ)·s + σ·ξ``, ``ξ ~ N(0, I)`` (:func:`ccil_rl.transforms.perturb_observation`, as in
+  the sweep), at the sweep's levels (``robustness.levels`` of the run's config).
 
 Where one method loses more return than another under observation noise, these figures say whether its
-actions are simply steeper functions of the observation, or further from the expert's to begin with. Prints a markdown table (means over seeds) and
-writes the per-seed figures as JSON, merged into an existing file of the same measurement (so seeds saved in
-different run directories combine); ``python -m ccil_rl.report`` tabulates the files in ``results/sensitivity/``.
+actions are simply steeper functions of the observation, or further from the expert's to begin with. Prints a
+markdown table (means over seeds) and writes the per-seed figures as JSON, merged into an existing file of the
+same measurement (so seeds saved in different run directories combine); ``python -m ccil_rl.report`` tabulates
+the files in ``results/sensitivity/``.
 """
 from __future__ import annotations
 
