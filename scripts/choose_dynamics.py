@@ -40,7 +40,7 @@ def main() -> None:
                           f"dynamics.selection.max_steps={args.max_steps}", *args.overrides])
     task = get_task(cfg.task.name)
     args.cache.mkdir(parents=True, exist_ok=True)
-    demos = cached_demonstrations(cfg, task, args.cache)
+    demos, _ = cached_demonstrations(cfg, task, args.cache)
     train, validation = split_episodes(demos, cfg.data.validation_fraction, args.seed)
 
     def fit(candidate, index):

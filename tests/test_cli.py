@@ -130,6 +130,13 @@ def test_smoke_pendulum_cont(smoke_cont):
     assert "results:" in smoke_cont["proc"].stdout
 
 
+def test_a_runs_demonstrations_file_is_the_collected_cache_file_not_a_copy(smoke_cont):
+    run_dir = smoke_cont["dir"]
+    cached = list((run_dir / "cache").glob("demos-*.npz"))
+    assert len(cached) == 1
+    assert os.path.samefile(cached[0], run_dir / "demos.npz")
+
+
 def test_smoke_pendulum_disc_one_seed(tmp_path):
     """The discontinuous task (slack dynamics) end to end; one seed keeps the default suite short."""
     run = _smoke("pendulum_disc", tmp_path / "disc", "seeds=[0]")

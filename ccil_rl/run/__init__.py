@@ -18,7 +18,7 @@ import torch
 from omegaconf import DictConfig
 from tensordict import TensorDictBase
 
-from ccil_rl.artifacts import file_lock, write_json
+from ccil_rl.artifacts import file_lock, hard_link, write_json
 from ccil_rl.config import validate_config
 from ccil_rl.data import memory
 from ccil_rl.data.demos import save_demonstrations
@@ -62,8 +62,9 @@ def _run(cfg: DictConfig, run_dir: Path) -> dict:
     t = time.perf_counter()
     demo_cache = Path(cfg.shared_cache) if cfg.shared_cache else run_dir / "cache"
     with file_lock(demo_cache / "demos.lock"):
-        demos = cached_demonstrations(cfg, task, demo_cache)
-        save_demonstrations(demos, run_dir / "demos.npz")
+        demos, kept = cached_demonstrations(cfg, task, demo_cache)
+        if kept is None or not hard_link(kept, run_dir / "demos.npz"):  # a drone set is 0.5 GB: not twice
+            save_demonstrations(demos, run_dir / "demos.npz")
     timings["demos"] = time.perf_counter() - t
     if any(get_method(m).needs_labels for m in cfg.methods):  # before any model trains: labels that cannot be held
         memory.check_labels_fit(memory.label_count(demos.shape[0], cfg.labels), demos["observation"].shape[-1],

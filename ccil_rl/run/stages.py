@@ -101,19 +101,20 @@ def prepare_demonstrations(cfg: DictConfig, task: TaskSpec) -> TensorDictBase:
     return validate_demonstrations(demos, obs_dim=task.obs_dim, action_dim=task.action_dim)
 
 
-def cached_demonstrations(cfg: DictConfig, task: TaskSpec, cache: Path) -> TensorDictBase:
-    """:func:`prepare_demonstrations`; demonstrations collected from the expert are kept in ``cache`` under a
-    key of the settings that produced them, so a restarted run does not collect them again."""
+def cached_demonstrations(cfg: DictConfig, task: TaskSpec, cache: Path) -> tuple[TensorDictBase, Path | None]:
+    """:func:`prepare_demonstrations` and the file in ``cache`` that holds them (``None`` for a file or dataset):
+    demonstrations collected from the expert are kept under a key of the settings that produced them, so a
+    restarted run does not collect them again."""
     if cfg.data.source != "expert":
-        return prepare_demonstrations(cfg, task)  # a file or dataset: reading it again is cheap
+        return prepare_demonstrations(cfg, task), None  # a file or dataset: reading it again is cheap
     settings = {"task": OmegaConf.to_container(cfg.task, resolve=True), "data": OmegaConf.to_container(cfg.data, resolve=True),
                 "demos": cfg.budget.demos, "steps": episode_steps(cfg, task)}
     path = cache / f"demos-{short_hash(settings)}.npz"
     if cfg.resume and path.exists():
-        return load_demonstrations(path)
+        return load_demonstrations(path), path
     demos = prepare_demonstrations(cfg, task)
     save_demonstrations(demos, path)
-    return demos
+    return demos, path
 
 
 # ------------------------------------------------------------------------------------------- dynamics
