@@ -120,6 +120,8 @@ class DynamicsConfig:
                               "ccil_rl.objectives.continuity)")
     hidden: list[int] = setting([512, 512], "hidden layer sizes of the residual dynamics network", LAYER_SIZES)
     activation: str = setting("relu", "activation of the dynamics network", one_of(ACTIVATIONS))
+    obs_std_eps: float = setting(0.0, "added to the state input standardisation's std, as policy.obs_std_eps",
+                                 NON_NEGATIVE, earlier=0.0)
     epochs: float = setting(100, "passes over the training episodes' transitions (optimiser steps = "
                             "ceil(epochs · transitions / batch_size), capped by the budget)", NON_NEGATIVE)
     batch_size: int = setting(512, "transitions per optimiser step", AT_LEAST_1)

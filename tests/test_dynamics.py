@@ -140,6 +140,22 @@ def test_state_jacobian_norm_is_in_raw_units():
     torch.testing.assert_close(est, exact, rtol=1e-3, atol=1e-6)
 
 
+def test_the_input_floor_bounds_the_raw_jacobian_of_a_barely_varying_state_dimension():
+    td = make_transitions(64, scale=1.0)
+    td["observation"][:, 2] = 1e-5 * torch.tensor([1.0, -1.0]).repeat(32)  # varies, but hardly (std ≈ 1e-5)
+    models = {}
+    for eps in (0.0, 1e-3):
+        torch.manual_seed(0)  # the same network: only the scaler differs
+        models[eps] = ResidualDynamics(3, 1, hidden=(16, 16), obs_std_eps=eps).fit_normalization(td)
+    std = td["observation"].std(0)
+    torch.testing.assert_close(models[0.0].obs_norm.scale, std)
+    torch.testing.assert_close(models[1e-3].obs_norm.scale, std + 1e-3)
+    torch.testing.assert_close(models[1e-3].residual_norm.scale, models[0.0].residual_norm.scale)  # outputs as before
+    column = {eps: models[eps].state_jacobian(td["observation"], td["action"])[..., 2].norm(dim=-1).median()
+              for eps in models}
+    assert float(column[0.0]) > 50 * float(column[1e-3]) > 0  # ∝ 1/σ: ~1e5 against ~1e2
+
+
 # -------------------------------------------------------------------------------------- DynamicsLoss
 @pytest.mark.parametrize("continuity,slack_penalty", OPTIONS, ids=OPTION_IDS)
 def test_dynamics_loss_outputs_and_gradients(continuity, slack_penalty):

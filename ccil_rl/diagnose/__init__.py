@@ -11,7 +11,7 @@ import importlib
 from types import ModuleType
 
 KINDS = ("label_settings", "label_reach", "label_geometry", "drift_onset", "policy_sensitivity", "episode_tails",
-         "robustness", "slack_costs")
+         "robustness", "slack_costs", "root_conditioning")
 
 
 def kind_module(kind: str) -> ModuleType:

@@ -23,7 +23,9 @@ PREDICTION_KEY = ("next", "observation_pred")
 class ResidualDynamics(nn.Module):
     """MLP on normalised ``(s, a)`` predicting the normalised residual ``s' − s``; raw units in and out.
 
-    Call :meth:`fit_normalization` on the training data before training.
+    Call :meth:`fit_normalization` on the training data before training. ``obs_std_eps`` is added to the state
+    input's standard deviations (as the policy's ``obs_std_eps``): in raw units ``∂f̂/∂s`` grows as ``1/σ`` along a
+    dimension the data hardly varies, which makes the labels' root problems ill-conditioned there.
     """
 
     def __init__(
@@ -32,6 +34,7 @@ class ResidualDynamics(nn.Module):
         action_dim: int,
         hidden: Sequence[int] = (512, 512),
         activation: str = "relu",
+        obs_std_eps: float = 0.0,
     ) -> None:
         super().__init__()
         self.obs_dim, self.action_dim = obs_dim, action_dim
@@ -39,7 +42,7 @@ class ResidualDynamics(nn.Module):
         self.net = MLP(
             in_features=obs_dim + action_dim, out_features=obs_dim, num_cells=list(hidden), activation_class=act
         )
-        self.obs_norm = Normalizer(obs_dim)
+        self.obs_norm = Normalizer(obs_dim, std_eps=obs_std_eps)
         self.action_norm = Normalizer(action_dim)
         self.residual_norm = Normalizer(obs_dim)
 

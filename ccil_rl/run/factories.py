@@ -30,7 +30,8 @@ def make_dynamics_training(
     """The model of ``dcfg`` (normalised on ``train``), its :class:`DynamicsLoss` with the continuity option of
     ``dcfg.continuity`` and the option's hook to apply after every optimiser step (the spectral projection), if any."""
     obs_dim, act_dim = train["observation"].shape[-1], train["action"].shape[-1]
-    model = ResidualDynamics(obs_dim, act_dim, tuple(dcfg.hidden), dcfg.activation).fit_normalization(train)
+    model = ResidualDynamics(obs_dim, act_dim, tuple(dcfg.hidden), dcfg.activation,
+                             obs_std_eps=dcfg.obs_std_eps).fit_normalization(train)
     continuity = make_continuity(dcfg.continuity)
     loss = DynamicsLoss(make_dynamics_module(model), continuity=continuity)
     return model, loss, continuity.projection(model)

@@ -31,6 +31,14 @@ candidates:
   - name: dynamics
     judge: ccil
     options: [[], [dynamics=sampling, dynamics.continuity.lipschitz=2.0, dynamics.continuity.weight=0.5]]
+  # CCIL's dynamics input scaler: the policy's floor (d3rlpy's 1e-3) on the model's state input too. Added after
+  # drone_circle's selection had run, and before any of drone_flythrough's CCIL candidates: on circle's models the
+  # attitude dimension the demonstrations hardly vary (std 6e-6) makes ∂f̂/∂s's column 2e3 in raw units,
+  # cond(I + ∂f̂/∂s) 3e5-1e6, and Broyden finds 12-17% of the BackTrack roots (hover's: 100%;
+  # results/root_conditioning/); drone_circle's record has no such axis
+  - name: dynamics_scaler
+    judge: ccil
+    options: [[], [dynamics.obs_std_eps=1.0e-3]]
   # the exact root by Broyden's method: on drone_hover's trained model Newton's labels, within 4.6e-5, at one
   # Jacobian a label against Newton's 3.4 (results/benchmarks/broyden_drone_hover.json)
   - name: labels
