@@ -100,7 +100,8 @@ def _canned(returns: dict[tuple[str, float], list[float]], seen: list):
         seen.append(cfg)
         (judge,) = cfg.methods
         per_seed = returns.get((judge, cfg.noisebc.sigma), [0.0] * len(cfg.seeds))
-        return {"methods": {judge: {"per_seed": [{"return_mean": r} for r in per_seed]}}}
+        success = 0.5 if judge == "bc" else None  # a task with a success signal, seen through BC's runs only
+        return {"methods": {judge: {"per_seed": [{"return_mean": r} for r in per_seed], "success_rate": success}}}
     return execute
 
 
@@ -114,6 +115,8 @@ def test_selection_keeps_the_best_development_return_and_fixes_it_for_later_axes
     noise, policy = record["axes"]
     assert [c["mean"] for c in noise["candidates"]] == [2.0, 3.0] and noise["winner"] == 1
     assert policy["winner"] == 0  # a tie keeps the first listed
+    assert [c["success_rate"] for c in noise["candidates"]] == [None, None]
+    assert [c["success_rate"] for c in policy["candidates"]] == [0.5, 0.5]
     assert record["chosen_overrides"] == ["noisebc.sigma=0.2", "policy=release"]
     assert record["settings"]["noisebc.sigma"] == 0.2
     # every run is a development run of the judge alone, later axes with the earlier winners
@@ -268,8 +271,8 @@ def test_the_label_type_shares_a_fixed_dynamics_model_and_keys_a_bound_selection
                                                                             "labels=disturbed_action")
 
 
-@pytest.mark.parametrize("task, dynamics_axis", [("drone_hover", []), ("drone_circle", ["dynamics"]),
-                                                 ("drone_flythrough", ["dynamics"])])
+@pytest.mark.parametrize("task, dynamics_axis", [("drone_hover", []), ("drone_circle", ["dynamics", "dynamics_scaler"]),
+                                                 ("drone_flythrough", ["dynamics", "dynamics_scaler"])])
 def test_a_task_config_can_declare_its_own_candidate_set(task, dynamics_axis):
     from ccil_rl.protocol import axes_from_config
 

@@ -378,18 +378,20 @@ def test_the_paper_against_ours_has_a_row_per_tabled_task_with_both_sides_normal
     assert f"({comparison['wins']}/{comparison['seeds']}, p = {comparison['p_value']:.2f}) |" in hopper
 
 
-def test_each_selection_axis_gets_a_row_with_its_winner_in_bold_and_an_option_that_did_not_fit_named(tmp_path):
+def test_each_selection_axis_gets_a_row_with_its_winner_in_bold_its_success_rate_if_recorded_and_a_misfit_named(
+        tmp_path):
     from ccil_rl.report.choices import choices_table
 
     (tmp_path / "selection").mkdir()
     axis = {"axis": "labels", "judge": "ccil", "winner": 1, "candidates": [
-        {"option": [], "mean": -0.918}, {"option": ["labels.solver=newton"], "mean": -0.8},
+        {"option": [], "mean": -0.918}, {"option": ["labels.solver=newton"], "mean": -0.8, "success_rate": 0.873},
         {"option": ["labels=disturbed_action"], "mean": None, "does_not_fit": "labels.max_transitions: ..."}]}
     (tmp_path / "selection" / "drone_hover.json").write_text(json.dumps(
         {"protocol": {"axes": [axis], "development_seeds": [0, 1, 2, 3, 4]}}))
     (tmp_path / "selection" / "metaworld_push.json").write_text(json.dumps({"dynamics": {}}))  # no protocol: no row
     header, _, row, _, note = choices_table(tmp_path)
-    assert row == ("| drone_hover | labels (ccil) | (as configured): -0.918; **labels.solver=newton: -0.8**; "
+    assert row == ("| drone_hover | labels (ccil) | (as configured): -0.918; **labels.solver=newton: -0.8 (87% "
+                   "success)**; "
                    "labels=disturbed_action: does not fit in memory |")
     assert note.startswith("Development seeds 0, 1, 2, 3, 4")
     assert choices_table(tmp_path / "none") == []

@@ -50,6 +50,11 @@ def development_return(results: dict, judge: str) -> list[float]:
     return [seed["return_mean"] for seed in results["methods"][judge]["per_seed"]]
 
 
+def development_success(results: dict, judge: str) -> float | None:
+    """The judge's success rate over the development episodes; None for a task without a success signal."""
+    return results["methods"][judge].get("success_rate")
+
+
 def finished_or_run(cfg: DictConfig, run_dir: Path, judge: str, kept: Path | None,
                     execute: Callable[[DictConfig, Path], dict]) -> tuple[dict, bool]:
     """The results of candidate run ``cfg`` and whether they are the copy kept at ``kept`` (when it is that very
@@ -89,12 +94,13 @@ def select(overrides: list[str], runs: Path, say: Callable[[str], None] = print,
                 results, reused = finished_or_run(cfg, runs / axis.name / str(index), axis.judge, kept, execute)
                 per_seed = development_return(results, axis.judge)
             except DoesNotFitError as err:  # this machine cannot hold it: recorded, never a winner
-                scores.append({"option": list(option), "per_seed": None, "mean": None, "std": None, "same_as": None,
-                               "does_not_fit": str(err)})
+                scores.append({"option": list(option), "per_seed": None, "mean": None, "std": None,
+                               "success_rate": None, "same_as": None, "does_not_fit": str(err)})
                 say(f"{axis.name} {index + 1}/{len(axis.options)}: does not fit ({err})")
                 continue
             scores.append({"option": list(option), "per_seed": per_seed, "mean": statistics.fmean(per_seed),
-                           "std": statistics.stdev(per_seed) if len(per_seed) > 1 else 0.0, "same_as": None})
+                           "std": statistics.stdev(per_seed) if len(per_seed) > 1 else 0.0,
+                           "success_rate": development_success(results, axis.judge), "same_as": None})
             already_run[key] = (f"{axis.name}/{index}", scores[-1])
             say(f"{axis.name} {index + 1}/{len(axis.options)}: mean development return {scores[-1]['mean']:.4g} "
                 f"(per seed {', '.join(f'{r:.4g}' for r in per_seed)}){' from its kept run' if reused else ''}")

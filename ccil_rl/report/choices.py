@@ -1,6 +1,7 @@
 """The development-seed choices behind the published rows: one line per axis of every selection record
 (``results/selection/<task>.json``, :mod:`ccil_rl.protocol.select`), each candidate's mean development return
-with the winner in bold, so a reader sees what was tried and by how much the winner won.
+(and success rate, where the task has one and the record holds it) with the winner in bold, so a reader sees what
+was tried and by how much the winner won.
 """
 from __future__ import annotations
 
@@ -11,11 +12,13 @@ from ccil_rl.report.markdown import Column, render
 
 
 def candidate_cell(candidate: dict, winner: bool) -> str:
-    """``option: mean`` (bold for the winner); the reason for an option this machine could not hold."""
+    """``option: mean`` and, where the record has it, the success rate (bold for the winner); the reason for an
+    option this machine could not hold."""
     option = " ".join(candidate["option"]) or "(as configured)"
     if candidate.get("does_not_fit"):
         return f"{option}: does not fit in memory"
-    text = f"{option}: {candidate['mean']:.4g}"
+    success = candidate.get("success_rate")
+    text = f"{option}: {candidate['mean']:.4g}" + ("" if success is None else f" ({100 * success:.0f}% success)")
     return f"**{text}**" if winner else text
 
 
