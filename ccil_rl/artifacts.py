@@ -35,15 +35,12 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
 def hard_link(source: str | os.PathLike, path: str | os.PathLike) -> bool:
     """Make ``path`` a second name of ``source``'s bytes (replacing ``path`` atomically), so a large cached file
     is not stored twice; ``False``, with ``path`` untouched, where the file system cannot link them."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.link")
     try:
-        tmp.unlink(missing_ok=True)
-        os.link(source, tmp)
+        with atomic_path(path) as tmp:
+            os.remove(tmp)  # the link takes the temporary name
+            os.link(source, tmp)
     except OSError:
         return False
-    os.replace(tmp, path)
     return True
 
 

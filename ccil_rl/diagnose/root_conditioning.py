@@ -58,7 +58,7 @@ def measure(run_dir: Path, count: int) -> dict:
                                              max_iterations=cfg.labels.max_iterations)
                 for seed in seeds}
     return {**run_identity(cfg, task, demos), "transitions": int(rows.numel()),
-            "dynamics_obs_std_eps": float(cfg.dynamics.get("obs_std_eps", 0.0)), "seeds": seeds, "per_seed": per_seed}
+            "dynamics_obs_std_eps": float(cfg.dynamics.obs_std_eps), "seeds": seeds, "per_seed": per_seed}
 
 
 def report(record: dict) -> None:
