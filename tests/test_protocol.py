@@ -11,6 +11,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from ccil_rl.artifacts import write_json
+from ccil_rl.config import validate_config
 from ccil_rl.errors import ConfigError
 from ccil_rl.protocol import check_protocol, record_path, result_settings
 from ccil_rl.protocol.record import DEFAULT_RECORDS, recorded_settings
@@ -49,6 +50,21 @@ def test_the_recorded_settings_run_and_are_marked_with_their_record(tmp_path):
     path = write_record(tmp_path, *HELD_OUT)
     mark = check_protocol(compose_config([*HELD_OUT, f"protocol.records={tmp_path}"]))
     assert mark == {"record": str(path), "overridden": None}
+
+
+def test_a_recorded_continuity_with_settings_its_option_does_not_read_matches_the_validated_run(tmp_path):
+    """A task's YAML may keep another option's settings in dynamics.continuity (the sampling penalty beside the
+    slack's cost): the selection records them as composed, the run drops them in validate_config before the guard."""
+    extra = ["dynamics/continuity=sampling", "+dynamics.continuity.cost=1.0"]
+    path = write_record(tmp_path, *HELD_OUT, *extra)
+    cfg = compose_config([*HELD_OUT, *extra, f"protocol.records={tmp_path}"])
+    validate_config(cfg)
+    assert "cost" not in cfg.dynamics.continuity
+    assert check_protocol(cfg) == {"record": str(path), "overridden": None}
+    other = compose_config([*HELD_OUT, *extra, "dynamics.continuity.lipschitz=3.0", f"protocol.records={tmp_path}"])
+    validate_config(other)
+    with pytest.raises(ConfigError, match=r"^dynamics\.continuity\.lipschitz: 3\.0 here but "):
+        check_protocol(other)
 
 
 def test_an_allowed_override_runs_and_lists_the_differing_fields(tmp_path):

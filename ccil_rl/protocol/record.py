@@ -1,5 +1,9 @@
 """A task's selection record (``results/selection/<task>[-<data>].json``, key ``protocol``) and the settings it
-fixes: every config field that changes results, apart from those that say what is measured."""
+fixes: every config field that changes results, apart from those that say what is measured.
+
+``dynamics.continuity`` is compared as its option reads it (:func:`~ccil_rl.objectives.continuity.continuity_node`
+of :func:`~ccil_rl.objectives.continuity.make_continuity`): a task's YAML may carry settings of other options,
+which the run drops before the guard sees it, while a selection records the settings as composed."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -58,7 +62,7 @@ def result_settings(cfg: DictConfig, skip_absent: bool = False) -> dict[str, Any
                 continue
             value = None
         _flatten(OmegaConf.to_container(value, resolve=True) if OmegaConf.is_config(value) else value, entry.path, flat)
-    return flat
+    return _as_option_reads_it(flat)
 
 
 def recorded_settings(record: dict) -> dict[str, Any]:
@@ -73,7 +77,33 @@ def recorded_settings(record: dict) -> dict[str, Any]:
             continue
         if entry.path not in settings and not any(k.startswith(entry.path + ".") for k in settings):
             _flatten(entry.earlier, entry.path, settings)
-    return settings
+    return _as_option_reads_it(settings)
+
+
+CONTINUITY_PATH = "dynamics.continuity"
+
+
+def _as_option_reads_it(flat: dict[str, Any]) -> dict[str, Any]:
+    """``flat`` with its ``dynamics.continuity`` fields replaced by those of the option they build; left as they are
+    where they build none (a config recorded before options were nodes)."""
+    from ccil_rl.errors import ConfigError
+    from ccil_rl.objectives.continuity import continuity_node, make_continuity
+
+    prefix = CONTINUITY_PATH + "."
+    node: dict[str, Any] = {}
+    for key, value in flat.items():
+        if key.startswith(prefix):
+            *parents, leaf = key[len(prefix):].split(".")
+            parent = node
+            for name in parents:
+                parent = parent.setdefault(name, {})
+            parent[leaf] = value
+    try:
+        normalised: dict[str, Any] = {}
+        _flatten(continuity_node(make_continuity(node, CONTINUITY_PATH)), CONTINUITY_PATH, normalised)
+    except (ConfigError, TypeError):
+        return flat
+    return {**{k: v for k, v in flat.items() if not k.startswith(prefix)}, **normalised}
 
 
 def same_development_run(saved: dict, cfg: DictConfig, judge: str) -> bool:

@@ -7,8 +7,7 @@
 # with 100 RPM of actuation noise (the release's flythrugate_50 at 0.1 RPM: task.demos=null
 # task.actuation_noise_rpm=null; appendix Table 3's 5000: task.demos=5000), the release's policy class with
 # d3rlpy's input-scaler floor, NoiseBC's σ=0.01, and the release's sampling penalty (L=2, λ=0.5) on every
-# transition instead of the slack (the slack's cost and penalty fields below are not read by it; they stay as the
-# selection composed them).
+# transition instead of the slack.
 defaults:
   - override /dynamics: sampling
   - override /labels: backtrack
@@ -21,10 +20,6 @@ task:
 dynamics:
   hidden: [512, 512]
   continuity:
-    cost: 1.0
-    penalty:
-      lipschitz: 2.0
-      weight: 0.5
     lipschitz: 2.0
     weight: 0.5
   epochs: 100
