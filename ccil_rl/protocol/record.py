@@ -101,7 +101,7 @@ def _as_option_reads_it(flat: dict[str, Any]) -> dict[str, Any]:
     try:
         normalised: dict[str, Any] = {}
         _flatten(continuity_node(make_continuity(node, CONTINUITY_PATH)), CONTINUITY_PATH, normalised)
-    except (ConfigError, TypeError):
+    except ConfigError:
         return flat
     return {**{k: v for k, v in flat.items() if not k.startswith(prefix)}, **normalised}
 
