@@ -1,5 +1,6 @@
-"""How a finished run's policies fare as the release's evaluation perturbation grows: mean return per method and
-seed at each size σ, observations and actions perturbed together as the task's own evaluation does.
+"""How a finished run's policies fare as the release's evaluation perturbation grows: mean return (and success rate,
+where the task has one) per method and seed at each size σ, observations and actions perturbed together as the
+task's own evaluation does.
 
 ``python scripts/noise_response.py RUN_DIR [--levels 0 0.01 0.03] [--episodes 20] [--mujoco-model v5|d4rl]
 [--perturb both|observation|action] [--out FILE]``
@@ -28,7 +29,8 @@ from ccil_rl.saved_runs import load_run_directory, load_saved_policy, saved_seed
 
 def noise_response(run_dir: Path, levels: list[float], episodes: int, mujoco_model: str | None = None,
                    perturb: str = "both") -> dict:
-    """Per method, per seed, the mean return at each perturbation size."""
+    """Per method, per seed, the mean return at each perturbation size (and the success rate where the task has
+    one)."""
     cfg, task, demos = load_run_directory(run_dir)
     if mujoco_model is not None:
         cfg.task.mujoco_model = mujoco_model
@@ -37,7 +39,7 @@ def noise_response(run_dir: Path, levels: list[float], episodes: int, mujoco_mod
                  "perturb": perturb, "levels": levels, "episodes": episodes,
                  "run_sigma": [cfg.eval.observation_noise, cfg.eval.action_noise], "methods": {}}
     for method in cfg.methods:
-        per_seed = {}
+        per_seed, success = {}, {}
         for seed in saved_seeds(run_dir, method):
             # the observations a method's policy standardises on are rebuilt from the saved state, not these
             policy = load_saved_policy(run_dir / f"seed{seed}_{method}.pt", cfg, task, demos["observation"])
@@ -46,9 +48,17 @@ def noise_response(run_dir: Path, levels: list[float], episodes: int, mujoco_mod
             figures = evaluate_blocks(task, blocks, episodes=episodes, max_steps=episode_steps(cfg, task),
                                       seed=cfg.eval.seed_offset + seed)
             per_seed[seed] = [f["return_mean"] for f in figures]
-        out["methods"][method] = {"per_seed": per_seed,
-                                  "mean": [statistics.fmean(r[i] for r in per_seed.values()) for i in range(len(levels))]}
+            if "success_rate" in figures[0]:
+                success[seed] = [f["success_rate"] for f in figures]
+        row = {"per_seed": per_seed, "mean": _mean_per_level(per_seed, len(levels))}
+        if success:
+            row.update(success_per_seed=success, success_rate=_mean_per_level(success, len(levels)))
+        out["methods"][method] = row
     return out
+
+
+def _mean_per_level(per_seed: dict, count: int) -> list[float]:
+    return [statistics.fmean(r[i] for r in per_seed.values()) for i in range(count)]
 
 
 def main() -> None:
@@ -66,7 +76,9 @@ def main() -> None:
     if args.out:
         args.out.write_text(text)
     for method, row in result["methods"].items():
-        print(method, " ".join(f"σ={lv:g}: {m:.0f}" for lv, m in zip(args.levels, row["mean"])))
+        rates = row.get("success_rate", [None] * len(args.levels))
+        print(method, " ".join(f"σ={lv:g}: {m:.0f}" + (f" ({r:.0%})" if r is not None else "")
+                               for lv, m, r in zip(args.levels, row["mean"], rates)))
 
 
 if __name__ == "__main__":

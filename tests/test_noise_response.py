@@ -8,7 +8,7 @@ import sys
 from conftest import REPO_ROOT
 
 
-def test_at_the_runs_own_perturbation_the_figures_are_the_runs_own_evaluation(pendulum_smoke_run, tmp_path):
+def test_at_the_runs_own_perturbation_the_returns_and_success_rates_are_the_runs_own_evaluation(pendulum_smoke_run, tmp_path):
     out = tmp_path / "noise.json"
     proc = subprocess.run([sys.executable, "scripts/noise_response.py", str(pendulum_smoke_run), "--levels", "0", "0.5",
                            "--episodes", "2", "--out", str(out)], cwd=REPO_ROOT, capture_output=True, text=True,
@@ -21,3 +21,5 @@ def test_at_the_runs_own_perturbation_the_figures_are_the_runs_own_evaluation(pe
         own = [seed["return_mean"] for seed in recorded["methods"][method]["per_seed"]]
         assert [levels[0] for levels in row["per_seed"].values()] == own  # σ = 0: the run's own episodes
         assert all(levels[1] != levels[0] for levels in row["per_seed"].values())  # σ = 0.5 perturbs them
+        own_success = [seed["success_rate"] for seed in recorded["methods"][method]["per_seed"]]
+        assert [levels[0] for levels in row["success_per_seed"].values()] == own_success
