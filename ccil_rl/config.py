@@ -295,8 +295,8 @@ class Config:
     video: bool = setting(False, "write one animated episode per method and seed to <run dir>/videos/",
                           affects_results=False)
     shared_cache: Optional[str] = setting(None, "a folder runs share for what they would otherwise compute again: "
-                                          "collected demonstrations and finished dynamics models, each kept under a "
-                                          "key of what it depends on; null: the run directory's own cache",
+                                          "collected demonstrations, finished dynamics models and the expert's "
+                                          "evaluations, each kept under a key of what it depends on; null: the run directory's own cache",
                                           affects_results=False)
     checkpoint_every: int = setting(1000, "optimiser steps between Trainer checkpoints (a killed run resumes from "
                                     "the last)", at_least(1, "a positive number of optimiser steps"),

@@ -254,9 +254,9 @@ def test_walker2d_on_the_papers_data_composes_the_policy_class_its_record_chose_
     assert compose_config(["task=walker2d"]).policy.name == "release"
 
 
-def test_runs_sharing_a_cache_train_each_dynamics_model_once_and_get_the_same_figures(tmp_path):
-    """Two label settings over one shared cache: one dynamics model per seed between them, and each run's figures
-    equal to the same run with its own cache."""
+def test_runs_sharing_a_cache_train_each_dynamics_model_and_evaluate_the_expert_once_with_the_same_figures(tmp_path):
+    """Two label settings over one shared cache: one dynamics model and one evaluation of the expert per seed between
+    them, and each run's figures equal to the same run with its own cache."""
     from ccil_rl.run import run
 
     tiny = ["task=pendulum_cont", "budget=smoke", "seeds=[0]", "methods=[ccil]", "budget.eval_episodes=2",
@@ -266,7 +266,9 @@ def test_runs_sharing_a_cache_train_each_dynamics_model_once_and_get_the_same_fi
     first = run(compose_config([*tiny, shared]), tmp_path / "first")
     second = run(compose_config([*tiny, shared, "labels.max_distance=0.5"]), tmp_path / "second")
     assert len(list((tmp_path / "shared").glob("dynamics-*/seed0"))) == 1
+    assert len(list((tmp_path / "shared").glob("expert-*/seed0/expert_evaluation.json"))) == 1
     assert second["dynamics"] == first["dynamics"] == alone["dynamics"]
+    assert second["expert"] == first["expert"] == alone["expert"] is not None
     assert second["methods"] == alone["methods"] and second["labels"] == alone["labels"]
 
 

@@ -10,8 +10,8 @@ option whose data this machine's memory cannot hold (:class:`~ccil_rl.errors.Doe
 anything trains) is recorded with the reason (``does_not_fit``) and cannot win. Each finished candidate run's
 ``results.json`` is kept in ``results/selection/in-progress/<task>[-<data>]/`` until the record is written, and
 reused when it is the same run, so a selection survives the loss of its run folders. The runs
-share one ``shared_cache``: the demonstrations are collected once and each seed's dynamics model is trained once
-for every labels candidate. The record goes to ``results/selection/<task>[-<data>].json`` under ``protocol``
+share one ``shared_cache``: the demonstrations are collected once, each seed's dynamics model is trained once
+for every labels candidate, and each seed's expert is evaluated once for every candidate. The record goes to ``results/selection/<task>[-<data>].json`` under ``protocol``
 (other keys of an existing record, e.g. the D.3 dynamics choice, are kept); the winners' settings then go into
 the task's YAML, which a test checks against the record.
 """

@@ -123,3 +123,14 @@ def dynamics_store(cfg: DictConfig, demos: TensorDictBase, seed: int, cache: See
         settings["labels_mode"] = cfg.labels.mode
     return SeedCache(Path(cfg.shared_cache) / f"dynamics-{short_hash(settings)}-{fingerprint(demos)}" / f"seed{seed}")
 
+
+def expert_store(cfg: DictConfig, seed: int, cache: SeedCache) -> SeedCache:
+    """Where ``seed``'s evaluation of the expert is kept: with ``shared_cache`` set, in that folder under a key of
+    everything it reads (task, data, the evaluation's perturbation and seeds, the episodes and their length), so the
+    candidates of a selection evaluate the expert once per seed; else ``cache``."""
+    if not cfg.shared_cache:
+        return cache
+    settings = {key: OmegaConf.to_container(cfg[key], resolve=True) for key in ("task", "data", "eval")}
+    settings.update(eval_episodes=cfg.budget.eval_episodes, max_episode_steps=cfg.budget.max_episode_steps)
+    return SeedCache(Path(cfg.shared_cache) / f"expert-{short_hash(settings)}" / f"seed{seed}")
+

@@ -14,7 +14,7 @@ from tensordict import TensorDictBase
 from ccil_rl.artifacts import file_lock, save_tensors
 from ccil_rl.methods import get_method
 from ccil_rl.run import stages
-from ccil_rl.run.cache import SeedCache, dynamics_store
+from ccil_rl.run.cache import SeedCache, dynamics_store, expert_store
 from ccil_rl.run.factories import make_logger
 from ccil_rl.run.robustness import measure_robustness
 from ccil_rl.run.timing import StageTimer
@@ -42,8 +42,10 @@ def run_seed(cfg: DictConfig, task: TaskSpec, demos: TensorDictBase, seed: int, 
     if cfg.data.evaluate_expert and task.make_expert is not None:
         log("evaluating the expert")
         with timer("evaluation"):
-            result["expert"] = cache.get_or_compute_json(
-                "expert_evaluation", lambda: stages.evaluate(cfg, task, task.make_expert(), eval_seed))
+            store = expert_store(cfg, seed, cache)  # the seed's cache, or one shared by runs
+            with file_lock(store.directory / "lock") if store is not cache else nullcontext():
+                result["expert"] = store.get_or_compute_json(
+                    "expert_evaluation", lambda: stages.evaluate(cfg, task, task.make_expert(), eval_seed))
     labels, model = None, None
     if any(get_method(m).needs_labels for m in cfg.methods):
         if cfg.labels.dynamics == "learned":
