@@ -206,6 +206,15 @@ def test_a_selection_run_again_reuses_its_kept_finished_runs_and_reruns_any_that
     assert seen == [0.2]
 
 
+def test_a_selection_at_a_budget_no_held_out_run_uses_stops_before_anything_runs(tmp_path, capsys):
+    from ccil_rl.protocol.select import main
+
+    assert main(["task=pendulum_cont", "budget=default", "--runs", str(tmp_path)]) == 2
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line.startswith("error: budget=default:") and "budget=paper" in line and "protocol.records=DIR" in line
+    assert not any(tmp_path.iterdir())
+
+
 def test_a_real_selection_writes_a_record_that_the_held_out_guard_accepts(tmp_path):
     axes = "protocol.candidates=[{name:noise,judge:noisebc,options:[['noisebc.sigma=0.01'],['noisebc.sigma=0.1']]}]"
     records = tmp_path / "records"

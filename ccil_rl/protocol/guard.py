@@ -33,7 +33,7 @@ def check_protocol(cfg: DictConfig) -> dict | None:
     if record is None:
         differing = ["protocol.record"]
         problem = f"protocol: no selection record for {cfg.task.name} ({shown}); choose its settings on development " \
-                  f"seeds first (python -m ccil_rl.protocol.select task={cfg.task.name})"
+                  f"seeds first (python -m ccil_rl.protocol.select task={cfg.task.name} budget={cfg.budget.name})"
     else:
         current, recorded = result_settings(cfg), recorded_settings(record)
         differing = sorted(k for k in set(current) | set(recorded) if current.get(k) != recorded.get(k))

@@ -1,4 +1,4 @@
-"""Choose a task's settings on development seeds: ``python -m ccil_rl.protocol.select task=T [OVERRIDE ...]``.
+"""Choose a task's settings on development seeds: ``python -m ccil_rl.protocol.select task=T budget=B [OVERRIDE ...]``.
 
 The axes of ``protocol.candidates`` are decided in order. Each option of an axis runs as an ordinary pipeline
 run (its own directory under ``--runs``, so a killed selection resumes) on ``protocol.development_seeds`` with
@@ -11,8 +11,8 @@ anything trains) is recorded with the reason (``does_not_fit``) and cannot win. 
 ``results.json`` is kept in ``results/selection/in-progress/<task>[-<data>]/`` until the record is written, and
 reused when it is the same run, so a selection survives the loss of its run folders. The runs
 share one ``shared_cache``: the demonstrations are collected once, each seed's dynamics model is trained once
-for every labels candidate, and each seed's expert is evaluated once for every candidate. The record goes to ``results/selection/<task>[-<data>].json`` under ``protocol``
-(other keys of an existing record, e.g. the D.3 dynamics choice, are kept); the winners' settings then go into
+for every labels candidate, and each seed's expert is evaluated once for every candidate. The record goes to
+``results/selection/<task>[-<data>].json`` under ``protocol`` (other keys of an existing record, e.g. the D.3 dynamics choice, are kept); the winners' settings then go into
 the task's YAML, which a test checks against the record.
 """
 from __future__ import annotations
@@ -32,6 +32,7 @@ from ccil_rl.artifacts import read_json, write_json
 from ccil_rl.config import compose_config
 from ccil_rl.errors import DoesNotFitError
 from ccil_rl.protocol.candidates import Axis, axes_from_config
+from ccil_rl.protocol.guard import PUBLISHED_BUDGETS
 from ccil_rl.protocol.record import ROOT, record_path, result_settings, same_development_run
 from ccil_rl.run import run
 from ccil_rl.run.aggregate import environment_info
@@ -135,6 +136,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.getLogger("torchrl").setLevel(logging.WARNING)
     cfg = compose_config(args.overrides)
+    if cfg.budget.name not in PUBLISHED_BUDGETS and not cfg.protocol.records:
+        print(f"error: budget={cfg.budget.name}: no held-out run could use this record, which would replace "
+              f"{record_path(cfg).relative_to(ROOT)}; select at the budget the held-out seeds run "
+              f"(budget={' or budget='.join(PUBLISHED_BUDGETS)}), or write the record elsewhere "
+              f"(protocol.records=DIR)", file=sys.stderr)
+        return 2
     runs = args.runs or ROOT / "runs" / "selection" / Path(record_path(cfg)).stem
     path = record_path(cfg)
     finished = path.parent / "in-progress" / path.stem

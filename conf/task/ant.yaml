@@ -23,7 +23,7 @@ policy:
   batch_size: 512
   expert_fraction: null
 noisebc:
-  sigma: 0.01  # chosen on development seeds (results/selection/ant.json); the release's is 1.0
+  sigma: 1.0
 eval:
   observation_noise: 1.0e-4
   action_noise: 1.0e-4

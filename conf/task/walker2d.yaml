@@ -17,9 +17,6 @@ dynamics:
 labels:
   solver: explicit
   max_distance: null
-  error_quantile: 0.5  # chosen on development seeds (results/selection/walker2d.json): the label-error filter
-noisebc:
-  sigma: 0.01  # chosen on development seeds (results/selection/walker2d.json)
 policy:
   epochs: 200
   batch_size: 512
