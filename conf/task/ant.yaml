@@ -16,14 +16,14 @@ dynamics:
   epochs: 200
   batch_size: 512
 labels:
-  solver: explicit
+  solver: broyden  # chosen on development seeds (results/selection/ant.json): the exact root
   max_distance: 4.0
 policy:
   epochs: 200
   batch_size: 512
   expert_fraction: null
 noisebc:
-  sigma: 1.0
+  sigma: 0.03  # chosen on development seeds (results/selection/ant.json); the release's is 1.0
 eval:
   observation_noise: 1.0e-4
   action_noise: 1.0e-4
