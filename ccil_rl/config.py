@@ -296,7 +296,8 @@ class Config:
                           affects_results=False)
     shared_cache: Optional[str] = setting(None, "a folder runs share for what they would otherwise compute again: "
                                           "collected demonstrations, finished dynamics models and the expert's "
-                                          "evaluations, each kept under a key of what it depends on; null: the run directory's own cache",
+                                          "evaluations, each kept under a key of what it depends on; null: the run "
+                                          "directory's own cache",
                                           affects_results=False)
     checkpoint_every: int = setting(1000, "optimiser steps between Trainer checkpoints (a killed run resumes from "
                                     "the last)", at_least(1, "a positive number of optimiser steps"),

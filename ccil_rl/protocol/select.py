@@ -12,8 +12,9 @@ anything trains) is recorded with the reason (``does_not_fit``) and cannot win. 
 reused when it is the same run, so a selection survives the loss of its run folders. The runs
 share one ``shared_cache``: the demonstrations are collected once, each seed's dynamics model is trained once
 for every labels candidate, and each seed's expert is evaluated once for every candidate. The record goes to
-``results/selection/<task>[-<data>].json`` under ``protocol`` (other keys of an existing record, e.g. the D.3 dynamics choice, are kept); the winners' settings then go into
-the task's YAML, which a test checks against the record.
+``results/selection/<task>[-<data>].json`` under ``protocol`` (other keys of an existing record, e.g. the D.3
+dynamics choice, are kept); the winners' settings then go into the task's YAML, which a test checks against the
+record.
 """
 from __future__ import annotations
 
@@ -136,14 +137,14 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.getLogger("torchrl").setLevel(logging.WARNING)
     cfg = compose_config(args.overrides)
+    path = record_path(cfg)
     if cfg.budget.name not in PUBLISHED_BUDGETS and not cfg.protocol.records:
         print(f"error: budget={cfg.budget.name}: no held-out run could use this record, which would replace "
-              f"{record_path(cfg).relative_to(ROOT)}; select at the budget the held-out seeds run "
+              f"{path.relative_to(ROOT)}; select at the budget the held-out seeds run "
               f"(budget={' or budget='.join(PUBLISHED_BUDGETS)}), or write the record elsewhere "
               f"(protocol.records=DIR)", file=sys.stderr)
         return 2
-    runs = args.runs or ROOT / "runs" / "selection" / Path(record_path(cfg)).stem
-    path = record_path(cfg)
+    runs = args.runs or ROOT / "runs" / "selection" / path.stem
     finished = path.parent / "in-progress" / path.stem
     record = select(args.overrides, runs, say=lambda m: print(f"[select {cfg.task.name}] {m}", file=sys.stderr),
                     finished=finished)

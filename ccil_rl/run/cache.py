@@ -12,13 +12,14 @@ from __future__ import annotations
 import hashlib
 import json
 import shutil
+from contextlib import nullcontext
 from pathlib import Path
-from typing import Callable
+from typing import Callable, ContextManager
 
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict, TensorDictBase
 
-from ccil_rl.artifacts import load_tensors, read_json, save_tensors, write_json
+from ccil_rl.artifacts import file_lock, load_tensors, read_json, save_tensors, write_json
 from ccil_rl.config import Config
 from ccil_rl.config_fields import CURRENT, walk
 from ccil_rl.data.demos import fingerprint
@@ -121,7 +122,7 @@ def dynamics_store(cfg: DictConfig, demos: TensorDictBase, seed: int, cache: See
                     max_dynamics_steps=cfg.budget.max_dynamics_steps)
     if cfg.dynamics.selection.mode == "bound":  # the candidates are ranked by the bound of this label type
         settings["labels_mode"] = cfg.labels.mode
-    return SeedCache(Path(cfg.shared_cache) / f"dynamics-{short_hash(settings)}-{fingerprint(demos)}" / f"seed{seed}")
+    return _shared_store(cfg, f"dynamics-{short_hash(settings)}-{fingerprint(demos)}", seed)
 
 
 def expert_store(cfg: DictConfig, seed: int, cache: SeedCache) -> SeedCache:
@@ -132,5 +133,15 @@ def expert_store(cfg: DictConfig, seed: int, cache: SeedCache) -> SeedCache:
         return cache
     settings = {key: OmegaConf.to_container(cfg[key], resolve=True) for key in ("task", "data", "eval")}
     settings.update(eval_episodes=cfg.budget.eval_episodes, max_episode_steps=cfg.budget.max_episode_steps)
-    return SeedCache(Path(cfg.shared_cache) / f"expert-{short_hash(settings)}" / f"seed{seed}")
+    return _shared_store(cfg, f"expert-{short_hash(settings)}", seed)
+
+
+def _shared_store(cfg: DictConfig, key: str, seed: int) -> SeedCache:
+    return SeedCache(Path(cfg.shared_cache) / key / f"seed{seed}")
+
+
+def holding(store: SeedCache, cache: SeedCache) -> ContextManager:
+    """The lock of ``store`` while it is one runs share (not the seed's own ``cache``), so a second run waits and
+    reuses what the first computed."""
+    return file_lock(store.directory / "lock") if store is not cache else nullcontext()
 

@@ -3,7 +3,6 @@ method's policy and evaluation, robustness."""
 from __future__ import annotations
 
 import sys
-from contextlib import nullcontext
 from functools import cache as cache_once, partial
 from pathlib import Path
 from typing import Any
@@ -11,10 +10,10 @@ from typing import Any
 from omegaconf import DictConfig
 from tensordict import TensorDictBase
 
-from ccil_rl.artifacts import file_lock, save_tensors
+from ccil_rl.artifacts import save_tensors
 from ccil_rl.methods import get_method
 from ccil_rl.run import stages
-from ccil_rl.run.cache import SeedCache, dynamics_store, expert_store
+from ccil_rl.run.cache import SeedCache, dynamics_store, expert_store, holding
 from ccil_rl.run.factories import make_logger
 from ccil_rl.run.robustness import measure_robustness
 from ccil_rl.run.timing import StageTimer
@@ -43,7 +42,7 @@ def run_seed(cfg: DictConfig, task: TaskSpec, demos: TensorDictBase, seed: int, 
         log("evaluating the expert")
         with timer("evaluation"):
             store = expert_store(cfg, seed, cache)  # the seed's cache, or one shared by runs
-            with file_lock(store.directory / "lock") if store is not cache else nullcontext():
+            with holding(store, cache):
                 result["expert"] = store.get_or_compute_json(
                     "expert_evaluation", lambda: stages.evaluate(cfg, task, task.make_expert(), eval_seed))
     labels, model = None, None
@@ -52,7 +51,7 @@ def run_seed(cfg: DictConfig, task: TaskSpec, demos: TensorDictBase, seed: int, 
             log(f"training the dynamics model ({cfg.dynamics.continuity.name})")
             with timer("dynamics"):
                 store = dynamics_store(cfg, demos, seed, cache)  # the seed's cache, or one shared by runs
-                with file_lock(store.directory / "lock") if store is not cache else nullcontext():
+                with holding(store, cache):
                     model, result["dynamics"], selection = stages.learn_dynamics(
                         cfg, demos, seed, store, make_logger(cfg, run_dir, seed, "dynamics"), log)
                 if selection is not None:
