@@ -21,6 +21,8 @@ policy:
   epochs: 200
   batch_size: 512
   expert_fraction: null
+noisebc:
+  sigma: 0.01  # chosen on development seeds (results/selection/walker2d.json)
 eval:
   observation_noise: 0.03
   action_noise: 0.03
