@@ -153,6 +153,27 @@ def test_a_candidate_that_composes_to_an_earlier_one_is_not_run_again(tmp_path):
     assert len(labels["candidates"]) == 3 and sum(c.get("same_as") is not None for c in labels["candidates"]) == 1
 
 
+def test_a_labels_candidate_records_how_many_labels_each_development_seed_generated_and_kept(tmp_path):
+    axes = ("protocol.candidates=[{name:labels,judge:ccil,options:[[],['labels.max_distance=0.5']]},"
+            "{name:noisebc,judge:noisebc,options:[[]]}]")
+
+    def execute(cfg, run_dir):
+        (judge,) = cfg.methods
+        results = {"methods": {judge: {"per_seed": [{"return_mean": 1.0}] * len(cfg.seeds)}}}
+        if judge == "ccil":  # a tighter ε keeps fewer labels
+            kept = 3 if cfg.labels.max_distance == 0.5 else 7
+            results["labels"] = {"per_seed": [{"generated": 10, "accepted": kept + seed} for seed in cfg.seeds]}
+        return results
+
+    said: list[str] = []
+    labels, noisebc = select(["task=pendulum_cont", "budget=smoke", axes], tmp_path, say=said.append,
+                             execute=execute)["axes"]
+    assert [c["labels"] for c in labels["candidates"]] == [
+        {"generated": [10] * 5, "accepted": [7, 8, 9, 10, 11]}, {"generated": [10] * 5, "accepted": [3, 4, 5, 6, 7]}]
+    assert noisebc["candidates"][0]["labels"] is None  # NoiseBC trains on no labels
+    assert any("labels kept [3, 4, 5, 6, 7]" in line for line in said)
+
+
 def test_an_option_that_composes_to_an_earlier_axis_winner_reuses_its_run(tmp_path):
     axes = ("protocol.candidates=[{name:policy,judge:bc,options:[['policy=release'],['policy=mlp64']]},"
             "{name:scaler,judge:bc,options:[[],['policy.obs_std_eps=1e-3']]},"

@@ -57,6 +57,15 @@ def development_success(results: dict, judge: str) -> float | None:
     return results["methods"][judge].get("success_rate")
 
 
+def development_labels(results: dict) -> dict[str, list[int]] | None:
+    """How many labels each development seed generated and kept; None for a run without labels. A CCIL
+    candidate's return says little about its labels when it kept almost none."""
+    per_seed = (results.get("labels") or {}).get("per_seed")
+    if not per_seed:
+        return None
+    return {"generated": [seed["generated"] for seed in per_seed], "accepted": [seed["accepted"] for seed in per_seed]}
+
+
 def finished_or_run(cfg: DictConfig, run_dir: Path, judge: str, kept: Path | None,
                     execute: Callable[[DictConfig, Path], dict]) -> tuple[dict, bool]:
     """The results of candidate run ``cfg`` and whether they are the copy kept at ``kept`` (when it is that very
@@ -97,15 +106,20 @@ def select(overrides: list[str], runs: Path, say: Callable[[str], None] = print,
                 per_seed = development_return(results, axis.judge)
             except DoesNotFitError as err:  # this machine cannot hold it: recorded, never a winner
                 scores.append({"option": list(option), "per_seed": None, "mean": None, "std": None,
-                               "success_rate": None, "same_as": None, "does_not_fit": str(err)})
+                               "success_rate": None, "same_as": None, "labels": None,
+                               "does_not_fit": str(err)})
                 say(f"{axis.name} {index + 1}/{len(axis.options)}: does not fit ({err})")
                 continue
             scores.append({"option": list(option), "per_seed": per_seed, "mean": statistics.fmean(per_seed),
                            "std": statistics.stdev(per_seed) if len(per_seed) > 1 else 0.0,
-                           "success_rate": development_success(results, axis.judge), "same_as": None})
+                           "success_rate": development_success(results, axis.judge), "same_as": None,
+                           "labels": development_labels(results)})
             already_run[key] = (f"{axis.name}/{index}", scores[-1])
+            labels = scores[-1]["labels"]
+            kept_labels = f", labels kept {labels['accepted']}" if labels else ""
             say(f"{axis.name} {index + 1}/{len(axis.options)}: mean development return {scores[-1]['mean']:.4g} "
-                f"(per seed {', '.join(f'{r:.4g}' for r in per_seed)}){' from its kept run' if reused else ''}")
+                f"(per seed {', '.join(f'{r:.4g}' for r in per_seed)}{kept_labels})"
+                f"{' from its kept run' if reused else ''}")
         feasible = [i for i, score in enumerate(scores) if score["mean"] is not None]
         if not feasible:
             raise DoesNotFitError(f"protocol.candidates: no option of axis '{axis.name}' fits this machine's memory")
