@@ -16,6 +16,11 @@ shows its recorded seconds beside the projection: its CPU seconds where the run 
 whose domain has no side-by-side seed yet is listed with its recorded seconds alone, and counts in the recorded
 total but not the projected one.
 
+The rows still to run are then estimated from how the recorded rows came out: each representative's rows that
+have both figures give a ratio recorded / projected (pooled over the rows, and its highest single-row value), and
+a row still to run takes its projection times that ratio, or times 1 where its representative has no recorded row
+yet. The estimate of the rows still to run is given at the pooled ratio and at the highest.
+
 ``python scripts/project_protocol_cost.py [--results results] [--rows-at REV] [--out results/cost/protocol_projection.json]``
 """
 from __future__ import annotations
@@ -129,12 +134,42 @@ def projection(results_dir: Path, scaled_by: dict[str, dict] | None = None) -> d
                      "projected_seed_s": seed, "projected_core_h": SEEDS * sum(seed.values()) / 3600,
                      "recorded_core_h": None if recorded is None else recorded / 3600})
     by_stage = {stage: SEEDS * sum(r["projected_seed_s"].get(stage, 0.0) for r in rows) / 3600 for stage in STAGES}
+    ratios = calibration(rows)
     return {"seeds": SEEDS, "rows": rows, "projected_core_h": sum(r["projected_core_h"] for r in rows),
             "projected_core_h_by_stage": by_stage,
             "recorded_core_h": sum(r["recorded_core_h"] or 0.0 for r in [*rows, *recorded_only]),
             "rows_recorded": sum(r["recorded_core_h"] is not None for r in [*rows, *recorded_only]),
             "rows_recorded_not_projected": recorded_only,
-            "rows_without_a_measured_representative": missing}
+            "rows_without_a_measured_representative": missing,
+            "calibration": ratios, "still_to_run": still_to_run(rows, ratios)}
+
+
+def calibration(rows: list[dict]) -> dict[str, dict]:
+    """Per representative with recorded rows: recorded and projected core-hours of those rows, their pooled
+    ratio and the highest single-row ratio."""
+    groups: dict[str, list[dict]] = {}
+    for r in rows:
+        if r["recorded_core_h"] is not None and r["projected_core_h"] > 0:
+            groups.setdefault(r["representative"], []).append(r)
+    result = {}
+    for representative, group in sorted(groups.items()):
+        recorded = sum(r["recorded_core_h"] for r in group)
+        projected = sum(r["projected_core_h"] for r in group)
+        result[representative] = {"rows": [r["row"] for r in group], "recorded_core_h": recorded,
+                                  "projected_core_h": projected, "ratio": recorded / projected,
+                                  "highest_ratio": max(r["recorded_core_h"] / r["projected_core_h"] for r in group)}
+    return result
+
+
+def still_to_run(rows: list[dict], ratios: dict[str, dict]) -> dict:
+    """The rows without a recorded figure, their projection, and the projection scaled by their representative's
+    pooled and highest ratio (1 where the representative has no recorded row)."""
+    pending = [r for r in rows if r["recorded_core_h"] is None]
+    def scaled(key: str) -> float:
+        return sum(r["projected_core_h"] * ratios.get(r["representative"], {}).get(key, 1.0) for r in pending)
+    return {"rows": [r["row"] for r in pending], "projected_core_h": sum(r["projected_core_h"] for r in pending),
+            "at_pooled_ratio_core_h": scaled("ratio"), "at_highest_ratio_core_h": scaled("highest_ratio"),
+            "unscaled_rows": [r["row"] for r in pending if r["representative"] not in ratios]}
 
 
 def table(result: dict) -> str:
@@ -148,6 +183,15 @@ def table(result: dict) -> str:
                  f"{result['recorded_core_h']:.1f} ({result['rows_recorded']} rows) |")
     lines.append("\nBy stage: " + ", ".join(f"{stage} {hours:.1f}" for stage, hours in
                                            sorted(result["projected_core_h_by_stage"].items(), key=lambda x: -x[1])))
+    for representative, c in result["calibration"].items():
+        lines.append(f"\nRecorded / projected on {representative}'s rows ({', '.join(c['rows'])}): "
+                     f"{c['ratio']:.2f} pooled, {c['highest_ratio']:.2f} at most")
+    pending = result["still_to_run"]
+    if pending["rows"]:
+        unscaled = f" ({', '.join(pending['unscaled_rows'])} unscaled)" if pending["unscaled_rows"] else ""
+        lines.append(f"\nStill to run: {len(pending['rows'])} rows, {pending['projected_core_h']:.1f} core-h as "
+                     f"projected, {pending['at_pooled_ratio_core_h']:.1f} at the pooled ratios and "
+                     f"{pending['at_highest_ratio_core_h']:.1f} at the highest{unscaled}")
     if result["rows_without_a_measured_representative"]:
         lines.append(f"\nNot projected (no side-by-side seed of their domain yet): "
                      f"{', '.join(result['rows_without_a_measured_representative'])}")

@@ -103,3 +103,20 @@ def test_a_held_out_row_without_a_measured_representative_counts_in_the_recorded
     assert result["recorded_core_h"] == pytest.approx(1.0) and result["rows_recorded"] == 1
     assert "hopper" in result["rows_without_a_measured_representative"]
     assert "| hopper | (not yet) | | 1.00 |" in projector.table(result)
+
+
+def test_rows_still_to_run_are_scaled_by_how_their_representatives_recorded_rows_came_out(results_dir):
+    # projected: pendulum_cont 10 x 110 s, pendulum_disc 10 x 320 s; recorded pendulum_cont at twice its projection
+    before = projector.committed_rows(results_dir)
+    held_out = {**_committed(10, dynamics=200.0, policies=2000.0), "protocol": {"record": "x"}}
+    _write(results_dir / "pendulum_cont.json", held_out)
+    result = projector.projection(results_dir, scaled_by=before)
+    (ratio,) = result["calibration"].values()
+    assert ratio["rows"] == ["pendulum_cont"] and ratio["ratio"] == pytest.approx(2.0)
+    pending = result["still_to_run"]
+    assert "pendulum_cont" not in pending["rows"] and {"pendulum_disc", "f1tenth"} <= set(pending["rows"])
+    disc_and_f1tenth = 10 * (320.0 + 110.0) / 3600  # f1tenth: the representative's own seed
+    assert pending["projected_core_h"] == pytest.approx(disc_and_f1tenth)
+    assert pending["at_pooled_ratio_core_h"] == pytest.approx(2 * disc_and_f1tenth)
+    assert pending["unscaled_rows"] == []
+    assert "Still to run: 2 rows" in projector.table(result)
