@@ -16,12 +16,14 @@ dynamics:
   epochs: 200
   batch_size: 512
 labels:
-  solver: explicit
+  solver: broyden  # chosen on development seeds (results/selection/hopper.json): the exact root
   max_distance: 10.0
 policy:
   epochs: 200
   batch_size: 512
   expert_fraction: null
+noisebc:
+  sigma: 0.003  # chosen on development seeds (results/selection/hopper.json)
 eval:
   observation_noise: 0.01
   action_noise: 0.01
