@@ -268,11 +268,11 @@ def test_each_task_config_holds_the_settings_its_record_chose(path):
 
 
 def test_a_selection_for_another_data_source_applies_to_that_source_only():
-    """hopper's winners on the paper's data (conf/task_data/hopper_d4rl_paper.yaml) leave hopper on our expert's
-    data as its own YAML sets it."""
+    """hopper's winners on the paper's data (conf/task_data/hopper_d4rl_paper.yaml: Newton's exact root) leave
+    hopper on our expert's data with its own record's (conf/task/hopper.yaml: Broyden's)."""
     paper, ours = compose_config(["task=hopper", "data=d4rl_paper"]), compose_config(["task=hopper"])
     assert (paper.noisebc.sigma, paper.labels.solver) == (0.003, "newton")
-    assert (ours.noisebc.sigma, ours.labels.solver) == (0.01, "explicit")
+    assert (ours.noisebc.sigma, ours.labels.solver) == (0.003, "broyden")
 
 
 def test_walker2d_on_the_papers_data_composes_the_policy_class_its_record_chose_as_the_group_option_sets_it():
