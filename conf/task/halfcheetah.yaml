@@ -16,10 +16,13 @@ labels:
   num_draws: 20
   action_noise: 1.0e-5
   max_distance: 10.0
+  error_quantile: 0.5  # chosen on development seeds (results/selection/halfcheetah.json): the better-estimated half
 policy:
   epochs: 200
   batch_size: 512
   expert_fraction: 0.5
+noisebc:
+  sigma: 0.01  # chosen on development seeds (results/selection/halfcheetah.json)
 eval:
   observation_noise: 0.005
   action_noise: 0.005
