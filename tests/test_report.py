@@ -378,6 +378,19 @@ def test_the_paper_against_ours_has_a_row_per_tabled_task_with_both_sides_normal
     assert f"({comparison['wins']}/{comparison['seeds']}, p = {comparison['p_value']:.2f}) |" in hopper
 
 
+def test_the_paper_against_ours_names_each_rows_selection_record_or_says_it_predates_the_protocol(workspace):
+    from ccil_rl.report.paper_vs_ours import paper_vs_ours_table
+
+    results, _ = workspace
+    loaded = report.load_results(results)
+    loaded["hopper"]["protocol"] = {"record": "results/selection/hopper.json", "overridden": None}
+    loaded["halfcheetah"].pop("protocol", None)
+    rows = {line.split(" | ")[0] + " | " + line.split(" | ")[1]: line for line in paper_vs_ours_table(loaded, results)
+            if line.startswith("| ")}
+    assert rows["| hopper | our expert"].endswith("| `results/selection/hopper.json` |")
+    assert rows["| halfcheetah | our expert"].endswith("| before the protocol |")
+
+
 def test_each_selection_axis_gets_a_row_with_its_winner_in_bold_its_success_rate_if_recorded_and_a_misfit_named(
         tmp_path):
     from ccil_rl.report.choices import choices_table

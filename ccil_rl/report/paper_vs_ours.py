@@ -21,7 +21,9 @@ from ccil_rl.schema import Results
 
 LEGEND = ("Normalised score (return − random) / (expert − random), BC / NoiseBC / CCIL; the random return is ours on "
           "both sides, the expert return each side's own. CCIL − BC: difference of the normalised means; ours with "
-          "the seeds where CCIL is higher and the paired sign-flip p-value of the returns. F1TENTH: success rates.")
+          "the seeds where CCIL is higher and the paired sign-flip p-value of the returns. F1TENTH: success rates. Our "
+          "settings: the selection record a held-out row's settings came from (docs/protocol.md), or a row that "
+          "predates the protocol.")
 
 
 class _Row(NamedTuple):
@@ -79,6 +81,13 @@ def _ours_difference_cell(row: _Row) -> str:
     return f"{difference} ({comparison['wins']}/{comparison['seeds']}, p = {comparison['p_value']:.2f})"
 
 
+def _settings_cell(row: _Row) -> str:
+    """Where the row's settings came from: its selection record (a held-out run of the protocol) or, for a row
+    that predates the protocol, the release's settings and the defaults of its time."""
+    mark = row.result.get("protocol")
+    return f"`{mark['record']}`" if mark else "before the protocol"
+
+
 COLUMNS: list[Column[_Row]] = [
     Column("task", lambda row: row.result["task"]),
     Column("our data", lambda row: data_label(row.result)),
@@ -86,6 +95,7 @@ COLUMNS: list[Column[_Row]] = [
     Column("ours", _ours_cell),
     Column("paper CCIL − BC", _paper_difference_cell),
     Column("our CCIL − BC (wins, p)", _ours_difference_cell),
+    Column("our settings", _settings_cell),
 ]
 
 
