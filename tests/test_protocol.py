@@ -227,6 +227,33 @@ def test_a_selection_run_again_reuses_its_kept_finished_runs_and_reruns_any_that
     assert seen == [0.2]
 
 
+def test_a_selection_prepares_every_option_of_an_axis_before_it_waits_for_any_and_keeps_what_finished(tmp_path):
+    """Two selection jobs on one run folder spread over an axis' options: each option is prepared (its free seeds
+    computed, None while another job holds one) before any is waited for; a prepared option that finished is kept
+    and not run again, and one made before is not prepared."""
+    axes = ("protocol.candidates=[{name:noise,judge:noisebc,options:[['noisebc.sigma=0.1'],['noisebc.sigma=0.2'],"
+            "['noisebc.sigma=0.1']]}]")
+    events: list = []
+
+    def results(cfg):
+        return {"config": OmegaConf.to_container(cfg, resolve=True),
+                "methods": {"noisebc": {"per_seed": [{"return_mean": cfg.noisebc.sigma}] * len(cfg.seeds)}}}
+
+    def prepare(cfg, run_dir):
+        events.append(("prepare", cfg.noisebc.sigma))
+        return None if cfg.noisebc.sigma == 0.1 else results(cfg)  # another job still holds a seed of 0.1
+
+    def execute(cfg, run_dir):
+        events.append(("execute", cfg.noisebc.sigma))
+        return results(cfg)
+    kept = tmp_path / "kept"
+    (noise,) = select(["task=pendulum_cont", "budget=smoke", axes], tmp_path / "runs", say=lambda m: None,
+                      execute=execute, finished=kept, prepare=prepare)["axes"]
+    assert events == [("prepare", 0.1), ("prepare", 0.2), ("execute", 0.1)]
+    assert noise["winner"] == 1 and noise["candidates"][2]["same_as"] == "noise/0"
+    assert sorted(p.name for p in kept.iterdir()) == ["noise-0.json", "noise-1.json"]
+
+
 def test_a_selection_at_a_budget_no_held_out_run_uses_stops_before_anything_runs(tmp_path, capsys):
     from ccil_rl.protocol.select import main
 

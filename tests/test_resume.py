@@ -186,3 +186,26 @@ def test_a_field_added_later_keeps_earlier_runs_valid_at_its_old_behaviour_and_c
     assert config_hash(OmegaConf.create(earlier)) == config_hash(cfg)
     cfg.policy.obs_std_eps = 1e-3
     assert config_hash(OmegaConf.create(earlier)) != config_hash(cfg)
+
+
+def test_a_run_that_does_not_wait_computes_the_free_seeds_and_returns_nothing_while_another_job_holds_one(tmp_path):
+    """``run(wait=False)``, the selection's work-ahead pass: seed 1 is computed while seed 0 is held, and no results
+    file written; once seed 0 is free, the same call finishes the run with the figures of a run that waited."""
+    import fcntl
+
+    from ccil_rl.config import compose_config
+    from ccil_rl.run import run
+
+    cfg = compose_config(["task=pendulum_cont", "budget=smoke", "seeds=[0,1]", "methods=[ccil]",
+                          "budget.eval_episodes=2", "budget.max_policy_steps=5", "progress=false",
+                          "logger.backend=none", "threads=1"])
+    run_dir = tmp_path / "shared"
+    (run_dir / "cache").mkdir(parents=True)
+    with open(run_dir / "cache" / "seed0.lock", "a") as held:  # another job computing seed 0
+        fcntl.flock(held, fcntl.LOCK_EX)
+        assert run(cfg, run_dir, wait=False) is None
+    assert (run_dir / "seeds" / "seed1.json").exists() and not (run_dir / "seeds" / "seed0.json").exists()
+    assert not (run_dir / "results.json").exists()
+    finished = run(cfg, run_dir, wait=False)
+    waited = run(cfg, tmp_path / "alone")
+    assert finished["seeds"] == [0, 1] and finished["methods"] == waited["methods"]

@@ -9,9 +9,11 @@ the scaler axis' first option) reuses that run's figures, its record saying whic
 option whose data this machine's memory cannot hold (:class:`~ccil_rl.errors.DoesNotFitError`, raised before
 anything trains) is recorded with the reason (``does_not_fit``) and cannot win. Each finished candidate run's
 ``results.json`` is kept in ``results/selection/in-progress/<task>[-<data>]/`` until the record is written, and
-reused when it is the same run, so a selection survives the loss of its run folders. The runs
-share one ``shared_cache``: the demonstrations are collected once, each seed's dynamics model is trained once
-for every labels candidate, and each seed's expert is evaluated once for every candidate. The record goes to
+reused when it is the same run, so a selection survives the loss of its run folders. Jobs started on one
+``--runs`` folder share an axis: each first computes the seeds of its options that no other job is computing,
+then waits for the rest (:func:`work_ahead`). The runs share one ``shared_cache``: the demonstrations are
+collected once, each seed's dynamics model is trained once for every labels candidate, and each seed's expert is
+evaluated once for every candidate. The record goes to
 ``results/selection/<task>[-<data>].json`` under ``protocol`` (other keys of an existing record, e.g. the D.3
 dynamics choice, are kept); the winners' settings then go into the task's YAML, which a test checks against the
 record.
@@ -24,6 +26,7 @@ import logging
 import shutil
 import statistics
 import sys
+from functools import partial
 from pathlib import Path
 from typing import Callable
 
@@ -67,23 +70,49 @@ def development_labels(results: dict) -> dict[str, list[int]] | None:
 
 
 def finished_or_run(cfg: DictConfig, run_dir: Path, judge: str, kept: Path | None,
-                    execute: Callable[[DictConfig, Path], dict]) -> tuple[dict, bool]:
+                    execute: Callable[[DictConfig, Path], dict | None]) -> tuple[dict | None, bool]:
     """The results of candidate run ``cfg`` and whether they are the copy kept at ``kept`` (when it is that very
-    run); else ``execute``'s, then kept there, so that a selection whose run folders are lost resumes from them."""
+    run); else ``execute``'s, then kept there, so that a selection whose run folders are lost resumes from them
+    (None, kept nowhere, when ``execute`` left the run unfinished)."""
     copy = read_json(kept) if kept is not None else None
     if copy is not None and same_development_run(copy, cfg, judge):
         return copy, True
     results = execute(cfg, run_dir)
-    if kept is not None:
+    if kept is not None and results is not None:
         write_json(kept, results)
     return results, False
 
 
+def work_ahead(axis: Axis, configs: list[DictConfig], runs: Path, finished: Path | None, made: set[str],
+               prepare: Callable[[DictConfig, Path], dict | None]) -> None:
+    """``prepare`` every option of ``axis`` not made before (``made``: the run keys so far), before any is waited
+    for: with a ``prepare`` that skips seeds another job is computing, jobs started on one selection spread over
+    the axis' options instead of queueing on one option's last seed."""
+    made = set(made)
+    for index, cfg in enumerate(configs):
+        key = run_identity(axis.judge, cfg)
+        if key in made:
+            continue
+        made.add(key)
+        kept = None if finished is None else finished / f"{axis.name}-{index}.json"
+        try:
+            finished_or_run(cfg, runs / axis.name / str(index), axis.judge, kept, prepare)
+        except DoesNotFitError:  # recorded when the option's turn comes
+            continue
+
+
+def run_identity(judge: str, cfg: DictConfig) -> str:
+    """What makes two candidate runs the same run: the judge and the settings its results record."""
+    return json.dumps([judge, result_settings(cfg)], sort_keys=True)
+
+
 def select(overrides: list[str], runs: Path, say: Callable[[str], None] = print,
-           execute: Callable[[DictConfig, Path], dict] = run, finished: Path | None = None) -> dict:
+           execute: Callable[[DictConfig, Path], dict] = run, finished: Path | None = None,
+           prepare: Callable[[DictConfig, Path], dict | None] | None = None) -> dict:
     """Decide every axis for ``overrides`` (the task and anything fixed beforehand); return the record.
     ``finished``: a folder keeping each finished candidate run's results (``<axis>-<index>.json``), reused when
-    the selection runs again."""
+    the selection runs again. ``prepare``: run on each of an axis' options first (:func:`work_ahead`), its
+    finished results kept like ``execute``'s."""
     base = compose_config(overrides)
     axes: list[Axis] = axes_from_config(base.protocol.candidates)
     development = development_overrides(base, runs / "shared")
@@ -91,10 +120,13 @@ def select(overrides: list[str], runs: Path, say: Callable[[str], None] = print,
     decided = []
     already_run: dict[str, tuple[str, dict]] = {}  # (judge, settings) of every run so far -> its run and scores
     for axis in axes:
+        configs = [compose_config([*overrides, *fixed, *option, *development, f"methods=[{axis.judge}]"])
+                   for option in axis.options]
+        if prepare is not None:
+            work_ahead(axis, configs, runs, finished, set(already_run), prepare)
         scores = []
-        for index, option in enumerate(axis.options):
-            cfg = compose_config([*overrides, *fixed, *option, *development, f"methods=[{axis.judge}]"])
-            key = json.dumps([axis.judge, result_settings(cfg)], sort_keys=True)
+        for index, (option, cfg) in enumerate(zip(axis.options, configs)):
+            key = run_identity(axis.judge, cfg)
             if key in already_run:  # composes to a run already made (the task's own label type, an earlier winner)
                 same_as, earlier = already_run[key]
                 scores.append({**earlier, "option": list(option), "same_as": same_as})
@@ -161,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     runs = args.runs or ROOT / "runs" / "selection" / path.stem
     finished = path.parent / "in-progress" / path.stem
     record = select(args.overrides, runs, say=lambda m: print(f"[select {cfg.task.name}] {m}", file=sys.stderr),
-                    finished=finished)
+                    finished=finished, prepare=partial(run, wait=False))
     write_json(path, {**(read_json(path) or {}), "protocol": record})
     shutil.rmtree(finished, ignore_errors=True)  # the record holds the same figures (another job may have gone first)
     print(f"wrote {path}; set in {winners_config(cfg)}: {' '.join(record['chosen_overrides']) or 'nothing'}")

@@ -37,14 +37,16 @@ from ccil_rl.training import subnormals_flushed
 __all__ = ["run", "run_seed"]
 
 
-def run(cfg: DictConfig, run_dir: str | Path) -> dict:
+def run(cfg: DictConfig, run_dir: str | Path, *, wait: bool = True) -> dict | None:
     """Run the pipeline of ``cfg`` in ``run_dir``; return (and write) ``results.json``. Subnormal floats are
-    flushed to zero while it runs (:func:`~ccil_rl.training.flush_denormals`) and the setting restored after."""
+    flushed to zero while it runs (:func:`~ccil_rl.training.flush_denormals`) and the setting restored after.
+    ``wait=False``: compute only the seeds no other job sharing ``run_dir`` is computing, and return None (writing
+    no ``results.json``) when one is still held, so the caller can turn to other work instead of waiting."""
     with subnormals_flushed():
-        return _run(cfg, Path(run_dir))
+        return _run(cfg, Path(run_dir), wait)
 
 
-def _run(cfg: DictConfig, run_dir: Path) -> dict:
+def _run(cfg: DictConfig, run_dir: Path, wait: bool) -> dict | None:
     validate_config(cfg)
     protocol = check_protocol(cfg)  # before anything trains: held-out seeds run the recorded settings only
     task = make_task(cfg)
@@ -71,7 +73,9 @@ def _run(cfg: DictConfig, run_dir: Path) -> dict:
                                 demos["action"].shape[-1], available=memory.available_memory())
     # finished seeds are reused only for the same config and the very same demonstrations
     digest = run_key(cfg, demos)
-    per_seed = finished_seeds(cfg, task, demos, seeds, run_dir, digest)
+    per_seed = finished_seeds(cfg, task, demos, seeds, run_dir, digest, wait=wait)
+    if per_seed is None:
+        return None
     timings.update(gathered_timings(per_seed))  # the seeds' compute, reused ones included
     timings["total"] = time.perf_counter() - start  # this run's wall-clock: small when every seed was reused
     results = aggregate(cfg, task, seeds, per_seed, demos, dict(timings))
@@ -92,10 +96,15 @@ def check_writable(run_dir: Path) -> None:
 
 
 def finished_seeds(cfg: DictConfig, task: TaskSpec, demos: TensorDictBase, seeds: list[int], run_dir: Path,
-                   digest: str) -> list[dict]:
+                   digest: str, *, wait: bool = True) -> list[dict] | None:
     """The records of ``seeds``, in their order. A seed another job sharing the run directory is computing is
-    left for last and then waited for, so jobs started on the same seeds work on different ones."""
+    left for last and then waited for, so jobs started on the same seeds work on different ones; with
+    ``wait=False`` it is looked at once more instead, and None returned while it is still held."""
     records = {seed: finished_seed(cfg, task, demos, seed, run_dir, digest, wait=False) for seed in seeds}
+    if not wait:
+        records = {seed: record or finished_seed(cfg, task, demos, seed, run_dir, digest, wait=False)
+                   for seed, record in records.items()}
+        return None if None in records.values() else [records[seed] for seed in seeds]
     return [records[seed] or finished_seed(cfg, task, demos, seed, run_dir, digest) for seed in seeds]
 
 
