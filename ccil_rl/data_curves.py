@@ -8,6 +8,8 @@ against the number of demonstration episodes. The arguments are Hydra overrides 
 ``results/curves/<task>.json``). Each count is one ordinary pipeline run (:func:`ccil_rl.run.run`) of the
 config composed from the overrides with ``task.demos=<n>``, in ``<dir>/demos<n>/``, so a killed curve started
 again resumes from the seeds' caches; the task's config fixes every other setting, none is chosen per count.
+Jobs started on the same ``dir=`` share the work: each first computes every count's seeds no other job is
+computing, then waits for the ones still held.
 Where the task collects its own demonstrations a count is that many expert episodes (F1TENTH: laps from different
 starts); counts beyond the budget's cap or a data file's episodes stop the curve with one line before anything runs.
 The uniform random policy is measured once on the curve's evaluation seeds (:mod:`ccil_rl.references`) and
@@ -140,12 +142,15 @@ def data_curve(argv: Sequence[str]) -> tuple[Curve, Path]:
     task = configs[counts[0]].task.name
     curve_dir = Path(dir_arg or f"runs/curves/{task}")
     out = Path(out_arg or ROOT / "results" / "curves" / f"{task}.json")
-    points = []
-    for i, n in enumerate(counts, 1):
-        run_dir = curve_dir / f"demos{n}"
-        results = run(configs[n], run_dir)
-        points.append(curve_point(n, run_dir, results))
-        print(progress_line(i, len(counts), points[-1]), file=sys.stderr, flush=True)
+    finished: dict[int, CurvePoint] = {}
+    for wait in (False, True):  # every count's free seeds first, so jobs sharing the folder never queue on one seed
+        for n in counts:
+            run_dir = curve_dir / f"demos{n}"
+            if n in finished or (results := run(configs[n], run_dir, wait=wait)) is None:
+                continue
+            finished[n] = curve_point(n, run_dir, results)
+            print(progress_line(len(finished), len(counts), finished[n]), file=sys.stderr, flush=True)
+    points = [finished[n] for n in counts]
     shared = OmegaConf.to_container(configs[counts[0]], resolve=True)
     shared["task"]["demos"] = None
     curve: Curve = {"version": CURVE_VERSION, "task": task, "budget": results["budget"], "seeds": results["seeds"],

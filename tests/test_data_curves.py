@@ -60,6 +60,25 @@ def test_resuming_a_finished_curve_recomputes_nothing_and_writes_the_same_file(s
     assert out.read_bytes() == before
 
 
+def test_a_curve_computes_every_counts_free_seeds_before_it_waits_for_a_seed_another_job_holds(smoke_curve,
+                                                                                                    monkeypatch):
+    argv, out = smoke_curve
+    before = out.read_bytes()
+    calls = []
+    real_run = data_curves.run
+
+    def run(cfg, run_dir, *, wait=True):
+        calls.append((cfg.task.demos, wait))
+        if cfg.task.demos == 1 and not wait:
+            return None  # another job holds a seed of this count
+        return real_run(cfg, run_dir, wait=wait)
+
+    monkeypatch.setattr(data_curves, "run", run)
+    assert data_curves.main(argv) == 0
+    assert calls == [(1, False), (2, False), (1, True)]
+    assert out.read_bytes() == before
+
+
 def test_the_report_draws_the_curves_and_writes_their_section_only_when_curves_exist(smoke_curve, tmp_path):
     _, out = smoke_curve
     results = tmp_path / "results"
