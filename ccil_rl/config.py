@@ -32,6 +32,7 @@ from ccil_rl.transforms import NOISE_MODES
 
 ACTIVATIONS = ("relu", "tanh", "elu")
 EPOCHS_OVER = ("training_set", "expert_data")
+OBS_SCALER_ON = ("training_set", "expert_data")
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"  # the Hydra configs of python -m ccil_rl
 DATA_SOURCES = ("expert", "npz", "d4rl_paper", "release_pickle", "minari", "d4rl")
 LOGGER_BACKENDS = ("csv", "tensorboard", "wandb", "none")
@@ -171,6 +172,11 @@ class PolicyConfig:
                                 "policy); false: a linear output, clamped to the action box")
     obs_std_eps: float = setting(0.0, "added to the input standardisation's std (d3rlpy's scaler: 1e-3)",
                                  NON_NEGATIVE, earlier=0.0)
+    obs_scaler_on: str = setting("training_set", "the states the input standardisation is fitted on: training_set, "
+                                 "the method's own (expert + labels for CCIL; the release's rule); expert_data, the "
+                                 "demonstrations for every method, so labels cannot give a dimension the expert holds "
+                                 "constant a spread that the standardisation magnifies", one_of(OBS_SCALER_ON),
+                                 earlier="training_set")
     epochs: float = setting(100, "passes over what policy.epochs_over names", NON_NEGATIVE)
     epochs_over: str = setting("training_set", "training_set: epochs over the method's own training set (expert + "
                                "labels for CCIL; the release's rule); expert_data: over the expert data, so every "

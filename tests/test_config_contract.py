@@ -85,7 +85,7 @@ def test_the_hash_leaves_out_the_fields_it_always_left_out_and_a_later_field_at_
     assert outermost == {"progress", "resume", "seeds", "logger", "threads", "video", "checkpoint_every",
                          "protocol", "shared_cache"}
     assert {e.path: e.earlier for e in ENTRIES if e.earlier is not CURRENT} == {
-        "policy.obs_std_eps": 0.0, "dynamics.obs_std_eps": 0.0, "task.env_id": None, "task.entry_point": None, "task.env_kwargs": {},
+        "policy.obs_std_eps": 0.0, "policy.obs_scaler_on": "training_set", "dynamics.obs_std_eps": 0.0, "task.env_id": None, "task.entry_point": None, "task.env_kwargs": {},
         "task.max_episode_steps": None, "task.success_key": None, "task.expert": None, "task.true_dynamics": None,
         "data.chunk_episodes": 250,  # every count collected before it fitted in one chunk of 250
         "budget.max_certificate_labels": None, "task.observe_progress": True,

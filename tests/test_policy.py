@@ -108,6 +108,28 @@ def test_ccil_policy_standardises_and_scales_on_expert_plus_accepted_labels(pend
     torch.testing.assert_close(bc.module.obs_norm.loc, demos["observation"].mean(0))
 
 
+def test_a_ccil_policy_standardised_on_the_expert_data_keeps_a_dimension_the_expert_holds_constant_unmagnified(
+        pendulum_setup):
+    """Labels that move a dimension the demonstrations never vary give it a tiny spread; standardised on the
+    training set, the policy divides evaluation noise there by that spread; on the expert data, it stays at scale 1
+    (a constant dimension's) and the standardisation is BC's."""
+    cfg, task, demos, labels = pendulum_setup
+    demos, labels = demos.clone(), labels.clone()
+    demos["observation"][:, -1] = 0.5  # held constant by the expert
+    labels["observation"][:, -1] = 0.5 + 1e-4 * torch.randn(labels.shape[0], generator=torch.Generator().manual_seed(0))
+    own, _ = train_policy("ccil", demos, labels, cfg, task, seed=0, progress=False)
+    assert own.module.obs_norm.scale[-1] < 1e-3
+    cfg = cfg.copy()
+    cfg.policy.obs_scaler_on = "expert_data"
+    expert, _ = train_policy("ccil", demos, labels, cfg, task, seed=0, progress=False)
+    bc, _ = train_policy("bc", demos, labels, cfg, task, seed=0, progress=False)
+    assert expert.module.obs_norm.scale[-1] == 1.0
+    torch.testing.assert_close(expert.module.obs_norm.scale, bc.module.obs_norm.scale)
+    torch.testing.assert_close(expert.module.obs_norm.loc, bc.module.obs_norm.loc)
+    top = torch.cat((demos["action"], labels["action"][labels["accepted"]])).max(0).values
+    torch.testing.assert_close(expert.module.action_norm.loc + expert.module.action_norm.scale, top)  # still its own
+
+
 def test_ccil_trains_epochs_over_its_own_training_set_and_equal_steps_is_an_option(pendulum_setup):
     cfg, task, demos, labels = pendulum_setup
     n_expert, n_labels = demos.shape[0], int(labels["accepted"].sum())

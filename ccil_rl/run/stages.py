@@ -292,7 +292,10 @@ def train_policy(
     torch.manual_seed(seed)
     generated, weights, size = training_set(spec, demos, labels, pcfg.expert_fraction)
     rows = demos if generated is None else torch.cat((demos.select(*BC_KEYS), generated.select(*BC_KEYS)))
-    policy = make_policy(cfg, task, rows["observation"], rows["action"], weights)
+    if pcfg.obs_scaler_on == "expert_data":  # the demonstrations' coordinates, whatever the method trains on
+        policy = make_policy(cfg, task, demos["observation"], rows["action"])
+    else:
+        policy = make_policy(cfg, task, rows["observation"], rows["action"], weights)
     settings = BufferSettings(pcfg.expert_fraction, cfg.noisebc.sigma, cfg.noisebc.mode, seed)
     buffer, generators = spec.make_buffer(demos, generated, settings)
     steps = policy_steps(pcfg, demos.shape[0], size, cfg.budget.max_policy_steps)
