@@ -10,8 +10,8 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 
-KINDS = ("label_settings", "label_reach", "label_geometry", "drift_onset", "policy_sensitivity", "episode_tails",
-         "robustness", "slack_costs", "root_conditioning")
+KINDS = ("label_settings", "label_reach", "label_geometry", "drift_onset", "policy_sensitivity", "input_scales",
+         "episode_tails", "robustness", "slack_costs", "root_conditioning")
 
 
 def kind_module(kind: str) -> ModuleType:

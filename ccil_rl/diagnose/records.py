@@ -95,6 +95,36 @@ POLICY_SENSITIVITY = RecordTable(
     lambda record: _per_method(record, lambda seed: seed))
 
 
+# -------------------------------------------------------------------------------------- input_scales
+def _measured_means(spec: str, *keys: str) -> Callable[[_Seeds], str]:
+    """A cell of the means over seeds of ``keys``, joined by " / "; "–" for a key some seed lacks (or has None)."""
+    def cell(row: _Seeds) -> str:
+        return " / ".join(format(row.mean(k), spec) if all(p.get(k) is not None for p in row.per) else "–"
+                          for k in keys)
+    return cell
+
+
+def _noise_units(row: _Seeds) -> str:
+    constant = _measured_means(".3g", "constant_noise_units_p50", "constant_noise_units_max")(row)
+    return f"{constant}; {_measured_means('.3g', 'varying_noise_units_p50', 'varying_noise_units_max')(row)}"
+
+
+INPUT_SCALES = RecordTable(
+    "input_scales",
+    "Input scales (`python -m ccil_rl.diagnose input_scales` on a run's saved policies): how many observation "
+    "dimensions the demonstrations hold constant, each policy's median input scale on those and on the others, "
+    "the evaluation's observation noise in the policy's input units (noise / scale, median / largest) on each, "
+    "and, where measured, the mean return and success rate on validation episodes with the evaluation's "
+    "perturbation and without it; means over seeds.",
+    [_TASK, _DATA, _SEEDS, _METHOD,
+     Column("constant dims", lambda row: f"{row.mean('constant_dimensions'):.0f} of {row.mean('dimensions'):.0f}"),
+     Column("scale p50 constant / varying", _measured_means(".2g", "constant_scale_p50", "varying_scale_p50")),
+     Column("noise in input units p50 / max: constant dims; varying dims", _noise_units),
+     Column("return perturbed / clean", _measured_means(".4g", "return_perturbed", "return_clean")),
+     Column("success perturbed / clean", _measured_means(".2f", "success_perturbed", "success_clean"))],
+    lambda record: _per_method(record, lambda seed: seed))
+
+
 # ----------------------------------------------------------------------------------- label_geometry
 LABEL_GEOMETRY = RecordTable(
     "label_geometry",

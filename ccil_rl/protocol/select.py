@@ -84,17 +84,22 @@ def finished_or_run(cfg: DictConfig, run_dir: Path, judge: str, kept: Path | Non
 
 
 def work_ahead(axis: Axis, configs: list[DictConfig], runs: Path, finished: Path | None, made: set[str],
-               prepare: Callable[[DictConfig, Path], dict | None]) -> None:
+               prepare: Callable[[DictConfig, Path], dict | None], say: Callable[[str], None]) -> None:
     """``prepare`` every option of ``axis`` not made before (``made``: the run keys so far), before any is waited
     for: with a ``prepare`` that skips seeds another job is computing, jobs started on one selection spread over
     the axis' options instead of queueing on one option's last seed."""
     made = set(made)
-    for index, cfg in enumerate(configs):
+    for index, (option, cfg) in enumerate(zip(axis.options, configs)):
         key = run_identity(axis.judge, cfg)
         if key in made:
             continue
         made.add(key)
         kept = None if finished is None else finished / f"{axis.name}-{index}.json"
+        copy = read_json(kept) if kept is not None else None
+        if copy is not None and same_development_run(copy, cfg, axis.judge):
+            continue
+        say(f"{axis.name} {index + 1}/{len(configs)}: {' '.join(option) or '(as configured)'}: "
+            f"the seeds no other job is computing")
         try:
             finished_or_run(cfg, runs / axis.name / str(index), axis.judge, kept, prepare)
         except DoesNotFitError:  # recorded when the option's turn comes
@@ -123,7 +128,7 @@ def select(overrides: list[str], runs: Path, say: Callable[[str], None] = print,
         configs = [compose_config([*overrides, *fixed, *option, *development, f"methods=[{axis.judge}]"])
                    for option in axis.options]
         if prepare is not None:
-            work_ahead(axis, configs, runs, finished, set(already_run), prepare)
+            work_ahead(axis, configs, runs, finished, set(already_run), prepare, say)
         scores = []
         for index, (option, cfg) in enumerate(zip(axis.options, configs)):
             key = run_identity(axis.judge, cfg)

@@ -49,6 +49,7 @@ def full_report(results: dict[str, Results], directory: Path, has_normalised: bo
               *_section("### Label certificates", certificate_table(results)),
               *_section("### Policy sensitivity", record_tables.POLICY_SENSITIVITY.table(directory)),
               *_section("### Label geometry", record_tables.LABEL_GEOMETRY.table(directory)),
+              *_section("### Input scales", record_tables.INPUT_SCALES.table(directory)),
               *_section("### Label reach", record_tables.LABEL_REACH.table(directory)),
               "## Provenance", "", "Each results file holds its resolved config, budget, seeds, package versions "
               "and machine.", "", *provenance(results), ""]

@@ -14,7 +14,7 @@ candidates:
     judge: noisebc
     options: [[noisebc.sigma=0.003], [noisebc.sigma=0.01], [noisebc.sigma=0.03]]
   # CCIL's input standardisation, fitted on its own training set (the release's rule) or on the demonstrations as
-  # BC's: 25 of drawer_close's 39 observation dimensions are constant in the demonstrations, the labels give them
+  # BC's: 26 of drawer_close's 39 observation dimensions are constant in the demonstrations, the labels give them
   # a spread of about 1e-4, and the evaluation's observation noise of 3e-4 is then 2-4 units of the policy's
   # input. Added after drawer_close's first labels candidate, from its trained policies, before the other
   # candidates of its labels axis and before any other MetaWorld selection (docs/protocol.md)
