@@ -27,16 +27,14 @@ from ccil_rl.errors import SavedRunError
 from ccil_rl.evaluation import evaluate_policy
 from ccil_rl.measure_cli import add_measurement_arguments, run_measurement
 from ccil_rl.methods import METHOD_NAMES
+from ccil_rl.modules.normalization import MIN_SCALE
 from ccil_rl.run.stages import episode_steps
 from ccil_rl.saved_runs import load_run_directory, load_saved_policy, run_identity, saved_seeds
-
-CONSTANT_STD = 1e-6  # the standardisation's own floor (Normalizer.min_scale): at or below it, a dimension is constant
-
 
 def scale_figures(scale: torch.Tensor, expert_std: torch.Tensor, noise: float) -> dict:
     """The scales of one policy (``scale``) over the dimensions the demonstrations hold constant and the others
     (by ``expert_std``), and the observation noise ``noise`` in those input units."""
-    constant = expert_std <= CONSTANT_STD
+    constant = expert_std <= MIN_SCALE  # the standardisation's own rule for a constant dimension
     figures: dict = {"dimensions": int(scale.numel()), "constant_dimensions": int(constant.sum())}
     for name, dims in (("constant", constant), ("varying", ~constant)):
         if dims.any():

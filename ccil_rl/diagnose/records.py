@@ -66,20 +66,17 @@ def _per_method(record: Record, per_seed: Callable[[dict], dict]) -> list[_Seeds
 
 
 def _means(spec: str, *keys: str) -> Callable[[_Seeds], str]:
-    """A cell of the means over seeds of ``keys``, joined by " / "."""
-    return lambda row: " / ".join(format(row.mean(k), spec) for k in keys)
+    """A cell of the means over seeds of ``keys``, joined by " / "; "–" for a key some seed lacks (or has None:
+    a record made before the figure, or a figure not measured)."""
+    def cell(row: _Seeds) -> str:
+        return " / ".join(format(row.mean(k), spec) if all(p.get(k) is not None for p in row.per) else "–"
+                          for k in keys)
+    return cell
 
 
 # ------------------------------------------------------------------------------- policy_sensitivity
 def _action_changes(row: _Seeds) -> str:
     return " / ".join(f"{row.mean(f'action_change_mean@{s:g}'):.3g}" for s in row.record["observation_levels"])
-
-
-def _expert_action_error(row: _Seeds) -> str:
-    """The mean over seeds of the policy's distance from the expert's action; "–" for records made before it."""
-    if not all("expert_action_error_mean" in p for p in row.per):
-        return "–"
-    return f"{row.mean('expert_action_error_mean'):.3g}"
 
 
 POLICY_SENSITIVITY = RecordTable(
@@ -89,24 +86,16 @@ POLICY_SENSITIVITY = RecordTable(
     "distance from the expert's `‖π(s) − a*‖`, and its change under the sweep's observation perturbation "
     "`(1 − σ)·s + σ·ξ`; means over seeds.",
     [_TASK, _DATA, _SEEDS, _METHOD, Column("‖∂π/∂s‖₂", _means(".3g", "jacobian_norm_mean")),
-     Column("‖π(s) − a*‖", _expert_action_error),
+     Column("‖π(s) − a*‖", _means(".3g", "expert_action_error_mean")),
      Column("σ", lambda row: " / ".join(f"{s:g}" for s in row.record["observation_levels"])),
      Column("‖Δa‖ at each σ", _action_changes)],
     lambda record: _per_method(record, lambda seed: seed))
 
 
 # -------------------------------------------------------------------------------------- input_scales
-def _measured_means(spec: str, *keys: str) -> Callable[[_Seeds], str]:
-    """A cell of the means over seeds of ``keys``, joined by " / "; "–" for a key some seed lacks (or has None)."""
-    def cell(row: _Seeds) -> str:
-        return " / ".join(format(row.mean(k), spec) if all(p.get(k) is not None for p in row.per) else "–"
-                          for k in keys)
-    return cell
-
-
 def _noise_units(row: _Seeds) -> str:
-    constant = _measured_means(".3g", "constant_noise_units_p50", "constant_noise_units_max")(row)
-    return f"{constant}; {_measured_means('.3g', 'varying_noise_units_p50', 'varying_noise_units_max')(row)}"
+    constant = _means(".3g", "constant_noise_units_p50", "constant_noise_units_max")(row)
+    return f"{constant}; {_means('.3g', 'varying_noise_units_p50', 'varying_noise_units_max')(row)}"
 
 
 INPUT_SCALES = RecordTable(
@@ -118,10 +107,10 @@ INPUT_SCALES = RecordTable(
     "perturbation and without it; means over seeds.",
     [_TASK, _DATA, _SEEDS, _METHOD,
      Column("constant dims", lambda row: f"{row.mean('constant_dimensions'):.0f} of {row.mean('dimensions'):.0f}"),
-     Column("scale p50 constant / varying", _measured_means(".2g", "constant_scale_p50", "varying_scale_p50")),
+     Column("scale p50 constant / varying", _means(".2g", "constant_scale_p50", "varying_scale_p50")),
      Column("noise in input units p50 / max: constant dims; varying dims", _noise_units),
-     Column("return perturbed / clean", _measured_means(".4g", "return_perturbed", "return_clean")),
-     Column("success perturbed / clean", _measured_means(".2f", "success_perturbed", "success_clean"))],
+     Column("return perturbed / clean", _means(".4g", "return_perturbed", "return_clean")),
+     Column("success perturbed / clean", _means(".2f", "success_perturbed", "success_clean"))],
     lambda record: _per_method(record, lambda seed: seed))
 
 

@@ -5,6 +5,9 @@ import torch
 from torch import nn
 
 
+MIN_SCALE = 1e-6  # a fitted standard deviation at or below it marks a constant dimension, which gets scale 1
+
+
 class Normalizer(nn.Module):
     """``(x − loc) / scale`` with statistics stored as buffers (saved with the model's state dict).
 
@@ -12,7 +15,7 @@ class Normalizer(nn.Module):
     strongly a dimension the data hardly varies magnifies a small departure from it.
     """
 
-    def __init__(self, dim: int, min_scale: float = 1e-6, std_eps: float = 0.0) -> None:
+    def __init__(self, dim: int, min_scale: float = MIN_SCALE, std_eps: float = 0.0) -> None:
         super().__init__()
         if std_eps < 0:
             raise ValueError(f"std_eps must be non-negative, got {std_eps}")

@@ -74,13 +74,19 @@ def finished_or_run(cfg: DictConfig, run_dir: Path, judge: str, kept: Path | Non
     """The results of candidate run ``cfg`` and whether they are the copy kept at ``kept`` (when it is that very
     run); else ``execute``'s, then kept there, so that a selection whose run folders are lost resumes from them
     (None, kept nowhere, when ``execute`` left the run unfinished)."""
-    copy = read_json(kept) if kept is not None else None
-    if copy is not None and same_development_run(copy, cfg, judge):
+    copy = kept_run(kept, cfg, judge)
+    if copy is not None:
         return copy, True
     results = execute(cfg, run_dir)
     if kept is not None and results is not None:
         write_json(kept, results)
     return results, False
+
+
+def kept_run(kept: Path | None, cfg: DictConfig, judge: str) -> dict | None:
+    """The results kept at ``kept`` when they are candidate run ``cfg``'s, else None."""
+    copy = read_json(kept) if kept is not None else None
+    return copy if copy is not None and same_development_run(copy, cfg, judge) else None
 
 
 def work_ahead(axis: Axis, configs: list[DictConfig], runs: Path, finished: Path | None, made: set[str],
@@ -90,13 +96,12 @@ def work_ahead(axis: Axis, configs: list[DictConfig], runs: Path, finished: Path
     the axis' options instead of queueing on one option's last seed."""
     made = set(made)
     for index, (option, cfg) in enumerate(zip(axis.options, configs)):
-        key = run_identity(axis.judge, cfg)
+        key = candidate_key(axis.judge, cfg)
         if key in made:
             continue
         made.add(key)
         kept = None if finished is None else finished / f"{axis.name}-{index}.json"
-        copy = read_json(kept) if kept is not None else None
-        if copy is not None and same_development_run(copy, cfg, axis.judge):
+        if kept_run(kept, cfg, axis.judge) is not None:
             continue
         say(f"{axis.name} {index + 1}/{len(configs)}: {' '.join(option) or '(as configured)'}: "
             f"the seeds no other job is computing")
@@ -106,7 +111,7 @@ def work_ahead(axis: Axis, configs: list[DictConfig], runs: Path, finished: Path
             continue
 
 
-def run_identity(judge: str, cfg: DictConfig) -> str:
+def candidate_key(judge: str, cfg: DictConfig) -> str:
     """What makes two candidate runs the same run: the judge and the settings its results record."""
     return json.dumps([judge, result_settings(cfg)], sort_keys=True)
 
@@ -131,7 +136,7 @@ def select(overrides: list[str], runs: Path, say: Callable[[str], None] = print,
             work_ahead(axis, configs, runs, finished, set(already_run), prepare, say)
         scores = []
         for index, (option, cfg) in enumerate(zip(axis.options, configs)):
-            key = run_identity(axis.judge, cfg)
+            key = candidate_key(axis.judge, cfg)
             if key in already_run:  # composes to a run already made (the task's own label type, an earlier winner)
                 same_as, earlier = already_run[key]
                 scores.append({**earlier, "option": list(option), "same_as": same_as})
