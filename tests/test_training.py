@@ -273,7 +273,7 @@ def test_the_pipeline_runs_with_subnormals_flushed_and_leaves_the_setting_as_it_
     import ccil_rl.run as pipeline
 
     seen = []
-    monkeypatch.setattr(pipeline, "_run", lambda cfg, run_dir: seen.append(denormals_flushed()) or {})
+    monkeypatch.setattr(pipeline, "_run", lambda cfg, run_dir, wait: seen.append(denormals_flushed()) or {})
     torch.set_flush_denormal(False)
     pipeline.run(None, "unused")
     assert seen == [True] and not denormals_flushed()
