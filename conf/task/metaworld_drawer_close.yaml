@@ -19,12 +19,15 @@ dynamics:
   epochs: 250
   batch_size: 512
 labels:
-  solver: newton
+  solver: broyden  # chosen on development seeds (results/selection/metaworld_drawer_close.json): the release's exact root by Broyden
   max_distance: 10.0
 policy:
   epochs: 200
   batch_size: 512
   expert_fraction: null
+  obs_scaler_on: expert_data  # chosen on development seeds (results/selection/metaworld_drawer_close.json)
+noisebc:
+  sigma: 0.003  # chosen on development seeds (results/selection/metaworld_drawer_close.json)
 eval:
   observation_noise: 3.0e-4
   action_noise: 3.0e-4
