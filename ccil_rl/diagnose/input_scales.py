@@ -31,6 +31,7 @@ from ccil_rl.modules.normalization import MIN_SCALE
 from ccil_rl.run.stages import episode_steps
 from ccil_rl.saved_runs import load_run_directory, load_saved_policy, run_identity, saved_seeds
 
+
 def scale_figures(scale: torch.Tensor, expert_std: torch.Tensor, noise: float) -> dict:
     """The scales of one policy (``scale``) over the dimensions the demonstrations hold constant and the others
     (by ``expert_std``), and the observation noise ``noise`` in those input units."""
