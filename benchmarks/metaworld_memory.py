@@ -4,19 +4,25 @@ Each round builds one env of ``--rows`` rows on env seeds no earlier round used 
 evaluation does), resets it and closes it; rows go back to the row pool, which keeps at most ``--capacity`` and
 destroys the rest. The resident set is printed after each round, before and after glibc's ``malloc_trim(0)``
 hands free heap pages back, and once more after the pool is emptied: growth that survives the trim and the
-emptied pool is memory no live object holds.
+emptied pool is memory no live object holds. Each case is a resident set after the trim against the process's
+at the start (lower is better).
 
-``python benchmarks/metaworld_memory.py [--task metaworld_coffee_push] [--rows 100] [--rounds 4] [--capacity 128]``
+``python benchmarks/metaworld_memory.py [--task metaworld_coffee_push] [--rows 100] [--rounds 4] [--capacity 128]
+> results/benchmarks/metaworld_memory.json``
 """
 from __future__ import annotations
 
 import argparse
 import ctypes
 import gc
+import sys
 from pathlib import Path
 
-from ccil_rl.domains.metaworld import TASKS
-from ccil_rl.envs import metaworld as mw
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import case, emit  # noqa: E402
+
+from ccil_rl.domains.metaworld import TASKS  # noqa: E402
+from ccil_rl.envs import metaworld as mw  # noqa: E402
 
 
 def resident_mib() -> int:
@@ -35,20 +41,23 @@ def main() -> None:
     libc = ctypes.CDLL("libc.so.6")
     task = TASKS[args.task]
     mw.ROW_POOL.capacity = args.capacity
-    print(f"start: {resident_mib()} MiB")
+    start = resident_mib()
+    cases, untrimmed = [], []
     for round_ in range(args.rounds):
         env = task.make_env(args.rows, 1000 + round_)
         env.reset()
         env.close()
         del env
         gc.collect()
-        before = resident_mib()
+        untrimmed.append(resident_mib())
         libc.malloc_trim(0)
-        print(f"round {round_}: {before} MiB, {resident_mib()} MiB after malloc_trim; {len(mw.ROW_POOL)} rows pooled")
+        cases.append(case(f"resident_after_round_{round_}", resident_mib(), start, "MiB", higher_is_better=False))
     mw.ROW_POOL.clear()
     gc.collect()
     libc.malloc_trim(0)
-    print(f"pool emptied: {resident_mib()} MiB")
+    cases.append(case("resident_with_the_pool_emptied", resident_mib(), start, "MiB", higher_is_better=False))
+    emit("metaworld_memory", cases, task=args.task, rows=args.rows, capacity=args.capacity,
+         resident_before_trim_mib=untrimmed)
 
 
 if __name__ == "__main__":
