@@ -1,6 +1,9 @@
 """MetaWorld (MT1) envs, scripted experts and task specs: specs, fixes, per-row seeding, expert success."""
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -138,6 +141,27 @@ def test_batched_env_returns_its_rows_on_close_and_replays_identically():
     assert {id(r) for r in env._env.envs} == rows
     assert (env.rollout(15, expert) == first).all()
     env.close()
+
+
+FIRST_ENV_OF_A_PROCESS = """
+import gc, weakref
+from ccil_rl.envs import metaworld as M
+M.ROW_POOL.capacity = 0
+env = M.make_metaworld_env("push-v3", 2, seed=5)
+rows = [weakref.ref(row) for row in env._env.envs]
+env.reset()
+env.close()
+del env
+gc.collect()
+print(sum(row() is not None for row in rows))
+"""
+
+
+def test_a_processes_first_metaworld_env_is_freed_once_closed():
+    # torchrl keeps an ImportError whose traceback held the frames of the first GymWrapper's construction,
+    # and with them that env's rows (about 24 MB each) for the life of the process; only a fresh process sees it
+    alive = subprocess.run([sys.executable, "-c", FIRST_ENV_OF_A_PROCESS], capture_output=True, text=True, check=True)
+    assert alive.stdout.split()[-1] == "0"
 
 
 @pytest.mark.parametrize("task", ["metaworld_drawer_close", "metaworld_button_press_topdown"])

@@ -20,8 +20,10 @@ gives Python floats), which puts MetaWorld's ``success`` flag at ``("next", "suc
 """
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 from collections import OrderedDict
-from functools import partial
+from functools import lru_cache, partial
 from typing import Any
 
 import gymnasium as gym
@@ -98,6 +100,20 @@ def _build_row(task: str, seed: int) -> gym.Env:
     return InfoToNumpy(RelaxedObservation(env))
 
 
+@lru_cache(maxsize=1)
+def _malloc_trim():
+    """glibc's ``malloc_trim``, or None off glibc."""
+    return getattr(ctypes.CDLL(ctypes.util.find_library("c")), "malloc_trim", None)
+
+
+def _return_freed_heap() -> None:
+    """Hand the heap's free pages back to the system. A destroyed row frees about 24 MB in small blocks that glibc
+    keeps otherwise, so a process that builds rows on new seeds would hold more memory with every round."""
+    trim = _malloc_trim()
+    if trim is not None:
+        trim(0)
+
+
 class PooledRow(gym.Wrapper):
     """A built MT1 env lent by :class:`RowPool`: ``close()`` hands it back instead of destroying it."""
 
@@ -125,7 +141,8 @@ class RowPool:
     its configurations), longer than most of an evaluation episode. An env handed back is restored from the
     MetaWorld checkpoint taken right after its construction (its configurations and every RNG state), so it
     plays exactly the episodes a newly built env of that seed would (tested). Each env is lent to one user at
-    a time; at most ``capacity`` idle envs are kept (about 24 MB each), the least recently returned go first.
+    a time; at most ``capacity`` idle envs are kept (about 24 MB each), the least recently returned go first,
+    and the heap they freed is handed back to the system.
     """
 
     def __init__(self, capacity: int = 128) -> None:
@@ -144,8 +161,10 @@ class RowPool:
 
     def give_back(self, row: PooledRow) -> None:
         self._idle[id(row)] = row
-        while len(self._idle) > self.capacity:
-            self._idle.popitem(last=False)[1].env.close()
+        if len(self._idle) > self.capacity:
+            while len(self._idle) > self.capacity:
+                self._idle.popitem(last=False)[1].env.close()
+            _return_freed_heap()
 
     def idle(self) -> list[PooledRow]:
         """The envs waiting to be lent again, least recently returned first."""
@@ -155,6 +174,7 @@ class RowPool:
         """Destroy every idle env."""
         while self._idle:
             self._idle.popitem(last=False)[1].env.close()
+        _return_freed_heap()
 
     def __len__(self) -> int:
         return len(self._idle)
