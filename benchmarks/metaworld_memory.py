@@ -13,7 +13,6 @@ at the start (lower is better).
 from __future__ import annotations
 
 import argparse
-import ctypes
 import gc
 import sys
 from pathlib import Path
@@ -38,7 +37,6 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=4)
     parser.add_argument("--capacity", type=int, default=mw.ROW_POOL.capacity)
     args = parser.parse_args()
-    libc = ctypes.CDLL("libc.so.6")
     task = TASKS[args.task]
     mw.ROW_POOL.capacity = args.capacity
     start = resident_mib()
@@ -50,11 +48,11 @@ def main() -> None:
         del env
         gc.collect()
         untrimmed.append(resident_mib())
-        libc.malloc_trim(0)
+        mw._return_freed_heap()
         cases.append(case(f"resident_after_round_{round_}", resident_mib(), start, "MiB", higher_is_better=False))
     mw.ROW_POOL.clear()
     gc.collect()
-    libc.malloc_trim(0)
+    mw._return_freed_heap()
     cases.append(case("resident_with_the_pool_emptied", resident_mib(), start, "MiB", higher_is_better=False))
     emit("metaworld_memory", cases, task=args.task, rows=args.rows, capacity=args.capacity,
          resident_before_trim_mib=untrimmed)
