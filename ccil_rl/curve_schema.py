@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Any, TypedDict
 
-from ccil_rl.schema import Demonstrations, Environment, ExpertResult, SeedScore
+from ccil_rl.schema import Demonstrations, Environment, ExpertResult, Labels, SeedScore
 
 
 class MethodSeeds(TypedDict):
@@ -28,9 +28,7 @@ class RandomReference(TypedDict):
     per_seed: list[RandomSeed]
 
 
-class CurvePoint(TypedDict):
-    """One demonstration count: the raw per-seed figures of its run and the compute behind them."""
-
+class _CurvePoint(TypedDict):
     demos: int
     run_dir: str
     demonstrations: Demonstrations  # the episodes and transitions the methods learned from
@@ -39,6 +37,12 @@ class CurvePoint(TypedDict):
     compute_s: dict[str, float]  # the seeds' stage seconds and their sum seeds_total (reused seeds included)
     environment: Environment  # the machine and versions the seconds were measured on
     protocol: dict[str, Any] | None  # held-out seeds: the selection record the settings came from (run's mark)
+
+
+class CurvePoint(_CurvePoint, total=False):
+    """One demonstration count: the raw per-seed figures of its run and the compute behind them."""
+
+    labels: Labels  # the run's labels (results.json's), per seed; absent from curves written before they were kept
 
 
 class Curve(TypedDict):

@@ -120,6 +120,7 @@ def curve_point(n: int, run_dir: Path, results: dict) -> CurvePoint:
         "demonstrations": results["demonstrations"],
         "expert": results["expert"],
         "methods": {m: {"per_seed": row["per_seed"]} for m, row in results["methods"].items()},
+        "labels": results["labels"],
         "compute_s": {k: v for k, v in results["timings_s"].items() if k not in RUN_CLOCK},
         "protocol": results.get("protocol"),
         "environment": results["environment"],

@@ -5,6 +5,8 @@ from __future__ import annotations
 import copy
 import json
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -13,6 +15,7 @@ from ccil_rl import data_curves, report
 from ccil_rl.curve_schema import Curve
 from ccil_rl.methods import METHODS
 from ccil_rl.report import data_curves as curve_report
+from ccil_rl.report.data_curves import seed_returns
 
 from conftest import REPO_ROOT
 from test_report import schema_problems
@@ -45,6 +48,8 @@ def test_a_smoke_curve_file_holds_per_seed_figures_and_the_compute_of_each_count
         compute = point["compute_s"]
         assert compute["seeds_total"] > 0
         assert compute["seeds_total"] == pytest.approx(sum(v for k, v in compute.items() if k != "seeds_total"))
+        labels = point["labels"]
+        assert len(labels["per_seed"]) == 1 and labels["generated"] >= labels["accepted"] > 0
 
 
 def test_resuming_a_finished_curve_recomputes_nothing_and_writes_the_same_file(smoke_curve, monkeypatch):
@@ -155,6 +160,50 @@ def test_findings_name_the_first_significant_count_and_where_the_methods_meet_on
     ]
     table = curve_report.curve_table(curve)
     assert table[3].startswith("| 2 | 20 | 0.00 [0.00, 0.00] |") and "| +0.10 (p = 0.03) |" in table[3]
+    assert table[3].endswith("| – | 1 |")  # a point without labels, as in curves written before points kept them
+
+
+def _seed_labels(oracle: float, distance: float) -> dict:
+    return {"generated": 4, "converged": 4, "accepted": 2, "label_error_mean": 0.1, "distance_mean": distance,
+            "oracle_label_error_mean": oracle, "oracle_label_error_quantiles": None}
+
+
+def test_the_curve_table_gives_each_counts_labels_oracle_error_as_a_share_of_their_distance():
+    curve = _hand_made({"bc": {1: UP, 2: UP}, "noisebc": {1: UP, 2: UP}})
+    curve["points"][1]["labels"] = {"generated": 8, "accepted": 4, "label_error_mean": 0.1,
+                                    "oracle_label_error_mean": 0.3,
+                                    "per_seed": [_seed_labels(0.2, 0.5), _seed_labels(0.4, 1.5)]}
+    table = curve_report.curve_table(curve)
+    assert table[2].endswith("| – | 1 |") and table[3].endswith("| 0.30 | 1 |")  # 0.3 / mean distance 1.0
+
+
+def _labels_script(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(REPO_ROOT / "scripts" / "curve_labels.py"), *args],
+                          capture_output=True, text=True, cwd=REPO_ROOT)
+
+
+def test_curve_labels_adds_each_points_labels_from_the_seed_records_whose_returns_are_the_curves(tmp_path):
+    curve = _hand_made({"bc": {1: [5.0, 6.0], 2: [7.0, 8.0]}, "noisebc": {1: [0.0, 0.0], 2: [0.0, 0.0]}})
+    path = tmp_path / "toy.json"
+    path.write_text(json.dumps(curve))
+    for point in curve["points"]:
+        for s in curve["seeds"]:
+            record = {"seed": s, "labels": _seed_labels(0.1 * (s + 1), 1.0),
+                      "methods": {m: {"return_mean": seed_returns(point, m)[s]} for m in point["methods"]}}
+            folder = tmp_path / "seeds" / f"demos{point['demos']}" / "seeds"
+            folder.mkdir(parents=True, exist_ok=True)
+            (folder / f"seed{s}.json").write_text(json.dumps(record))
+    assert _labels_script(str(path), str(tmp_path / "seeds")).returncode == 0
+    points = json.loads(path.read_text())["points"]
+    assert [p["labels"]["accepted"] for p in points] == [4, 4]
+    assert points[0]["labels"]["oracle_label_error_mean"] == pytest.approx(0.15)
+
+    record = tmp_path / "seeds" / "demos2" / "seeds" / "seed1.json"
+    changed = json.loads(record.read_text())
+    changed["methods"]["ccil"]["return_mean"] = 9.5  # a record of another run than the curve's
+    record.write_text(json.dumps(changed))
+    failed = _labels_script(str(path), str(tmp_path / "seeds"))
+    assert failed.returncode != 0 and failed.stderr.strip().endswith("ccil's return 9.5 is not the curve's 8.0")
 
 
 def test_with_five_seeds_the_findings_say_no_difference_can_be_significant():

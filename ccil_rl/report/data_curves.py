@@ -25,13 +25,16 @@ from ccil_rl.report.markdown import Column, render  # noqa: E402
 from ccil_rl.report.names import NAMES, data_label, registered  # noqa: E402
 from ccil_rl.report.plots import FLOOR, save_figure  # noqa: E402
 from ccil_rl.report.scores import expert_score, normalised  # noqa: E402
+from ccil_rl.report.tables import error_share_cell  # noqa: E402
 from ccil_rl.stats import paired_permutation_test, summarize  # noqa: E402
 
 ALPHA = 0.05  # significance level of the per-count tests
 INTRO = ("Data-efficiency curves (`python -m ccil_rl.data_curves`): each method's score against the number of "
          "demonstration episodes, every other setting the task's; normalised score (score − random) / (expert − "
          "random) where both are known, mean over seeds [95% bootstrap CI]. Significant: "
-         f"p < {ALPHA:g} in the paired sign-flip permutation test over seeds, two-sided, at that count.")
+         f"p < {ALPHA:g} in the paired sign-flip permutation test over seeds, two-sided, at that count. The labels' "
+         "oracle error ÷ distance is the labels table's, over the count's seeds (– in a curve written before its "
+         "points kept their labels).")
 
 
 class Scale(NamedTuple):
@@ -160,13 +163,16 @@ def _difference_cell(curve: Curve, method: str, baseline: str, point: CurvePoint
 
 
 def curve_table(curve: Curve) -> list[str]:
-    """Per count: each method's score with its CI, each comparison, the demonstrations and the compute."""
+    """Per count: each method's score with its CI, each comparison, the labels' reach (their oracle error as a share
+    of the distance they correct, "–" in curves written before points kept their labels), the demonstrations and
+    the compute."""
     columns: list[Column[CurvePoint]] = [
         Column("demos", lambda p: str(p["demos"])),
         Column("transitions", lambda p: str(p["demonstrations"]["transitions"])),
         *(Column(NAMES[m], lambda p, m=m: _score_cell(curve, m, p)) for m in methods(curve)),
         *(Column(f"{NAMES[m]} − {NAMES[b]}", lambda p, m=m, b=b: _difference_cell(curve, m, b, p))
           for m, b in comparisons(methods(curve))),
+        Column("labels' oracle error ÷ distance", lambda p: error_share_cell(p["labels"]) if "labels" in p else "–"),
         Column("compute (s, all seeds)", lambda p: f"{p['compute_s']['seeds_total']:.0f}"),
     ]
     return render(columns, curve["points"])

@@ -10,7 +10,7 @@ from typing import NamedTuple
 from ccil_rl.methods import METHODS
 from ccil_rl.report.markdown import Column, render
 from ccil_rl.report.names import KINDS, NAMES, candidate_name, data_label, pct, registered
-from ccil_rl.schema import Certificate, Results
+from ccil_rl.schema import Certificate, Labels, Results
 
 
 def _task(row: Results) -> str:
@@ -29,19 +29,19 @@ def _oracle_cell(r: Results) -> str:
     return f"{oracle:.2e}, {sum(p90) / len(p90):.2e}" if oracle is not None and p90 else "–"
 
 
-def _mean_distance(r: Results) -> float:
-    per = r["labels"].get("per_seed", [])
+def _mean_distance(labels: Labels) -> float:
+    per = labels.get("per_seed", [])
     return sum(p["distance_mean"] or 0 for p in per) / max(1, len(per))
 
 
 def _distance_cell(r: Results) -> str:
-    return f"{_mean_distance(r):.2e}"
+    return f"{_mean_distance(r['labels']):.2e}"
 
 
-def _error_share_cell(r: Results) -> str:
+def error_share_cell(labels: Labels) -> str:
     """The oracle label error as a share of the label's distance: near 1 or above, a label misses its target by
     about as much as it moved from the expert's state (no net correction); well below 1, the labels correct."""
-    oracle, distance = r["labels"].get("oracle_label_error_mean"), _mean_distance(r)
+    oracle, distance = labels.get("oracle_label_error_mean"), _mean_distance(labels)
     return f"{oracle / distance:.2f}" if oracle is not None and distance > 0 else "–"
 
 
@@ -56,7 +56,7 @@ LABEL_COLUMNS: list[Column[Results]] = [
     Column("labels accepted / generated", lambda r: f"{r['labels']['accepted']} / {r['labels']['generated']}"),
     Column("mean distance to expert state", _distance_cell),
     Column("oracle label error (mean, p90)", _oracle_cell),
-    Column("oracle error ÷ distance", _error_share_cell),
+    Column("oracle error ÷ distance", lambda r: error_share_cell(r["labels"])),
     Column("model validation error ε", partial(_dynamics_cell, "validation_error_mean", ".2e")),
     Column("local ‖∂f̂/∂s‖", partial(_dynamics_cell, "local_lipschitz_mean", ".3f")),
 ]

@@ -13,7 +13,7 @@ from tensordict import TensorDictBase
 from ccil_rl.bounded_scores import bounded_scores
 from ccil_rl.data.demos import episode_returns
 from ccil_rl.methods import comparisons
-from ccil_rl.schema import Results
+from ccil_rl.schema import Labels, Results
 from ccil_rl.stats import paired_permutation_test, summarize
 from ccil_rl.tasks import TaskSpec
 
@@ -80,6 +80,24 @@ def gathered_timings(per_seed: list[dict]) -> dict[str, float]:
     return timings
 
 
+def aggregate_labels(per_seed: list[dict]) -> Labels:
+    """The labels over the seeds' records: counts summed, errors averaged, each seed's figures kept."""
+    label_rows = [r["labels"] for r in per_seed if "labels" in r]
+    if not label_rows:
+        return {"generated": 0, "accepted": 0, "label_error_mean": None, "oracle_label_error_mean": None}
+    labels: Labels = {
+        "generated": sum(r["generated"] for r in label_rows),
+        "accepted": sum(r["accepted"] for r in label_rows),
+        "label_error_mean": _mean([r["label_error_mean"] for r in label_rows]),
+        "oracle_label_error_mean": _mean([r["oracle_label_error_mean"] for r in label_rows]),
+        "per_seed": label_rows,
+    }
+    within = certificate_fraction(label_rows)
+    if within is not None:
+        labels["certificate_within_bound_fraction"] = within
+    return labels
+
+
 def aggregate(cfg: DictConfig, task: TaskSpec, seeds: list[int], per_seed: list[dict], demos: TensorDictBase,
               timings: dict[str, float]) -> Results:
     """The ``results.json`` document (:class:`ccil_rl.schema.Results`) from per-seed results."""
@@ -115,17 +133,7 @@ def aggregate(cfg: DictConfig, task: TaskSpec, seeds: list[int], per_seed: list[
             "p_value": paired_permutation_test(a, b),
             "test": "paired sign-flip permutation test over seeds, two-sided",
         }
-    label_rows = [r["labels"] for r in per_seed if "labels" in r]
-    labels = {
-        "generated": sum(r["generated"] for r in label_rows),
-        "accepted": sum(r["accepted"] for r in label_rows),
-        "label_error_mean": _mean([r["label_error_mean"] for r in label_rows]),
-        "oracle_label_error_mean": _mean([r["oracle_label_error_mean"] for r in label_rows]),
-        "per_seed": label_rows,
-    } if label_rows else {"generated": 0, "accepted": 0, "label_error_mean": None, "oracle_label_error_mean": None}
-    within = certificate_fraction(label_rows)
-    if within is not None:
-        labels["certificate_within_bound_fraction"] = within
+    labels = aggregate_labels(per_seed)
     return {
         "version": RESULTS_VERSION,
         "task": task.name,
