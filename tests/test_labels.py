@@ -344,6 +344,19 @@ def test_labels_do_not_depend_on_chunk_size(linear_system):
     torch.testing.assert_close(chunked["observation"], whole["observation"])
 
 
+def test_a_chunk_bounds_the_labels_solved_at_once_with_disturbed_actions_draws_counted(linear_system):
+    _, _, f, td = linear_system
+    batches = []
+
+    def recording(state, action):
+        batches.append(state.shape[0])
+        return f(state, action)
+
+    labels = CorrectiveLabeler(recording, mode="disturbed_action", solver="newton", num_draws=3, action_noise=0.1,
+                               chunk_size=50)(td)
+    assert labels.shape[0] == 3 * td.shape[0] and max(batches) == 48  # 16 transitions x 3 draws a batch
+
+
 def test_a_progress_bar_counts_the_chunks_and_leaves_the_labels_alone(linear_system, capsys):
     _, _, f, td = linear_system
     quiet = CorrectiveLabeler(f, mode="backtrack", solver="newton", chunk_size=37)(td)

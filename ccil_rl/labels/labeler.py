@@ -61,7 +61,9 @@ class CorrectiveLabeler(TensorDictModuleBase):
         max_distance: ε_rej; labels farther than this from the expert state are rejected (None: no limit).
         error_quantile: keep only labels whose ``label_error`` is within this quantile (None: keep all).
         action_low, action_high: the action box; disturbed actions are clipped to it.
-        chunk_size: transitions processed per batch (bounds memory).
+        chunk_size: labels solved per batch (bounds memory: the implicit solvers hold a ``d × d`` Jacobian a
+            label). A batch holds ``chunk_size // num_draws`` transitions (at least one), so DisturbedAction's
+            draws do not multiply it.
         power_iterations: power-iteration steps for the local Lipschitz figure of ``label_error``.
         estimate_error: compute ``label_error`` (the costliest part of explicit labels); when False it is
             NaN and ``error_quantile`` cannot be used.
@@ -220,7 +222,7 @@ class CorrectiveLabeler(TensorDictModuleBase):
         noise = torch.randn((n * draws, act.shape[-1]), generator=self.generator) * self.action_noise
         probe = torch.randn((n, obs.shape[-1] + act.shape[-1]), generator=self.generator)
         measured = self._measured(n)
-        c = self.chunk_size
+        c = max(1, self.chunk_size // draws)  # transitions a batch; their draws make it chunk_size labels
         starts = range(0, n, c)
         if self.progress and len(starts) > 1:
             starts = tqdm(starts, desc=f"{self.mode} labels ({self.solver})", unit="chunk")
