@@ -5,9 +5,12 @@
 # The rest are the drawer-close settings, by analogy (a sliding articulated part pushed shut), not tuned:
 # Newton BackTrack labels, ε=10; BC 200 epochs at 512;
 # evaluation perturbed with σ=3e-4 on observations and actions, as in the release
-# (eval.observation_noise=0 eval.action_noise=0 for the clean env).
+# (eval.observation_noise=0 eval.action_noise=0 for the clean env). Chosen on development seeds
+# (results/selection/metaworld_window_close.json, its "protocol" part): the appendix's MLP(64, 64), NoiseBC's
+# σ=0.03, CCIL standardised on the demonstrations, the BackTrack labels above.
 defaults:
   - override /dynamics: sampling
+  - override /policy: mlp64  # chosen on development seeds (results/selection/metaworld_window_close.json)
   - override /labels: backtrack
   - override /protocol: metaworld
 
@@ -28,6 +31,9 @@ policy:
   epochs: 200
   batch_size: 512
   expert_fraction: null
+  obs_scaler_on: expert_data  # chosen on development seeds (results/selection/metaworld_window_close.json)
+noisebc:
+  sigma: 0.03  # chosen on development seeds (results/selection/metaworld_window_close.json)
 eval:
   observation_noise: 3.0e-4
   action_noise: 3.0e-4
