@@ -1,10 +1,11 @@
-"""Shared pieces of the benchmark scripts: machine description, timing, JSON output."""
+"""Shared pieces of the benchmark scripts: machine description, timing, memory, JSON output."""
 from __future__ import annotations
 
 import json
 import logging
 import os
 import time
+from pathlib import Path
 from typing import Callable
 
 from ccil_rl.run.aggregate import environment_info
@@ -25,6 +26,13 @@ def best_time(fn: Callable[[], object], repeats: int = 3) -> float:
         fn()
         times.append(time.perf_counter() - start)
     return min(times)
+
+
+def process_mib(field: str = "VmRSS") -> int:
+    """A memory figure of this process from ``/proc/self/status`` in MiB: ``VmRSS`` (resident now) or ``VmHWM``
+    (its peak so far)."""
+    status = Path("/proc/self/status").read_text()
+    return int(status.split(f"{field}:")[1].split()[0]) // 1024
 
 
 def case(name: str, ours: float, reference: float, unit: str, *, higher_is_better: bool) -> dict:

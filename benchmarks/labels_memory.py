@@ -19,14 +19,9 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import case, emit  # noqa: E402
+from common import case, emit, process_mib  # noqa: E402
 
 OBS_DIM, ACTION_DIM = 39, 4
-
-
-def peak_mib(field: str = "VmHWM") -> int:
-    status = Path("/proc/self/status").read_text()
-    return int(status.split(f"{field}:")[1].split()[0]) // 1024
 
 
 def label_once(transitions: int, draws: int, chunk_size: int, out: str) -> None:
@@ -52,12 +47,12 @@ def label_once(transitions: int, draws: int, chunk_size: int, out: str) -> None:
     demos = TensorDict({"observation": obs, "action": act, ("next", "observation"): nxt}, batch_size=[transitions])
     labeler = CorrectiveLabeler(model, mode="disturbed_action", solver="newton", num_draws=draws,
                                 action_noise=1e-2, chunk_size=chunk_size, estimate_error=False)
-    before = peak_mib("VmRSS")
+    before = process_mib()
     start = time.process_time()
     labels = labeler(demos)
     seconds = time.process_time() - start
     torch.save(labels["observation"], out)
-    print(json.dumps({"peak_mib": peak_mib(), "before_mib": before, "cpu_s": seconds,
+    print(json.dumps({"peak_mib": process_mib("VmHWM"), "before_mib": before, "cpu_s": seconds,
                       "converged": float(labels["converged"].float().mean())}))
 
 

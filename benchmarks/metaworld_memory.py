@@ -18,16 +18,10 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import case, emit  # noqa: E402
+from common import case, emit, process_mib  # noqa: E402
 
 from ccil_rl.domains.metaworld import TASKS  # noqa: E402
 from ccil_rl.envs import metaworld as mw  # noqa: E402
-
-
-def resident_mib() -> int:
-    """The process's resident set (``VmRSS``) in MiB."""
-    status = Path("/proc/self/status").read_text()
-    return int(status.split("VmRSS:")[1].split()[0]) // 1024
 
 
 def main() -> None:
@@ -39,7 +33,7 @@ def main() -> None:
     args = parser.parse_args()
     task = TASKS[args.task]
     mw.ROW_POOL.capacity = args.capacity
-    start = resident_mib()
+    start = process_mib()
     cases, untrimmed = [], []
     for round_ in range(args.rounds):
         env = task.make_env(args.rows, 1000 + round_)
@@ -47,13 +41,13 @@ def main() -> None:
         env.close()
         del env
         gc.collect()
-        untrimmed.append(resident_mib())
+        untrimmed.append(process_mib())
         mw._return_freed_heap()
-        cases.append(case(f"resident_after_round_{round_}", resident_mib(), start, "MiB", higher_is_better=False))
+        cases.append(case(f"resident_after_round_{round_}", process_mib(), start, "MiB", higher_is_better=False))
     mw.ROW_POOL.clear()
     gc.collect()
     mw._return_freed_heap()
-    cases.append(case("resident_with_the_pool_emptied", resident_mib(), start, "MiB", higher_is_better=False))
+    cases.append(case("resident_with_the_pool_emptied", process_mib(), start, "MiB", higher_is_better=False))
     emit("metaworld_memory", cases, task=args.task, rows=args.rows, capacity=args.capacity,
          resident_before_trim_mib=untrimmed)
 
