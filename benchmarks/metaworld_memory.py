@@ -42,11 +42,11 @@ def main() -> None:
         del env
         gc.collect()
         untrimmed.append(process_mib())
-        mw._return_freed_heap()
+        mw.return_freed_heap()
         cases.append(case(f"resident_after_round_{round_}", process_mib(), start, "MiB", higher_is_better=False))
     mw.ROW_POOL.clear()
     gc.collect()
-    mw._return_freed_heap()
+    mw.return_freed_heap()
     cases.append(case("resident_with_the_pool_emptied", process_mib(), start, "MiB", higher_is_better=False))
     emit("metaworld_memory", cases, task=args.task, rows=args.rows, capacity=args.capacity,
          resident_before_trim_mib=untrimmed)

@@ -106,7 +106,7 @@ def _malloc_trim():
     return getattr(ctypes.CDLL(ctypes.util.find_library("c")), "malloc_trim", None)
 
 
-def _return_freed_heap() -> None:
+def return_freed_heap() -> None:
     """Hand the heap's free pages back to the system. A destroyed row frees about 24 MB in small blocks that glibc
     keeps otherwise, so a process that builds rows on new seeds would hold more memory with every round."""
     trim = _malloc_trim()
@@ -164,7 +164,7 @@ class RowPool:
         if len(self._idle) > self.capacity:
             while len(self._idle) > self.capacity:
                 self._idle.popitem(last=False)[1].env.close()
-            _return_freed_heap()
+            return_freed_heap()
 
     def idle(self) -> list[PooledRow]:
         """The envs waiting to be lent again, least recently returned first."""
@@ -174,7 +174,7 @@ class RowPool:
         """Destroy every idle env."""
         while self._idle:
             self._idle.popitem(last=False)[1].env.close()
-        _return_freed_heap()
+        return_freed_heap()
 
     def __len__(self) -> int:
         return len(self._idle)
