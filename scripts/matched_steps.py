@@ -23,7 +23,6 @@ from ccil_rl.artifacts import read_json, write_json
 from ccil_rl.config import compose_config
 from ccil_rl.protocol.select import development_overrides
 from ccil_rl.run import run
-from ccil_rl.run.aggregate import run_environment
 
 
 def selection_overrides(task: str, records: Path) -> list[str]:
@@ -40,17 +39,17 @@ def run_variant(base: list[str], runs: Path, demos: int, method: str, epochs: fl
     dev = development_overrides(compose_config(overrides), runs / f"shared-d{demos}")
     cfg = compose_config([*overrides, *dev, f"methods=[{method}]"])
     run_dir = runs / f"{method}-d{demos}-e{epochs:g}"
-    run(cfg, run_dir)
-    seeds = [read_json(p) for p in sorted((run_dir / "seeds").glob("seed*.json"), key=lambda p: int(p.stem[4:]))]
-    per_seed = [s["methods"][method] for s in seeds]
+    results = run(cfg, run_dir)
+    scores = results["methods"][method]
+    per_seed = scores["per_seed"]
     return {
         "method": method, "demos": demos, "epochs": epochs,
-        "seeds": [s["seed"] for s in seeds],
+        "seeds": [m["seed"] for m in per_seed],
         "returns": [m["return_mean"] for m in per_seed],
-        "return_mean": sum(m["return_mean"] for m in per_seed) / len(per_seed),
+        "return_mean": scores["return_mean"],
         "success_rate": [m.get("success_rate") for m in per_seed],
         "optim_steps": [m["optim_steps"] for m in per_seed],
-        "environment": run_environment(seeds),
+        "environment": results["environment"],
     }
 
 
